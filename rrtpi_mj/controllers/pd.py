@@ -1,0 +1,144 @@
+"""A PD servo in MuJoCo physics: position actuators track a setpoint one step toward the sample."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from rrtpi_mj.controllers.base import LocalController, steer
+from rrtpi_mj.domains.base import StateSpace
+from rrtpi_mj.errors import ConfigurationError
+
+__all__ = ["PDController"]
+
+# Batches at least this large are spread over all cores by mujoco.rollout's thread pool.
+_THREADED_BATCH = 16
+
+
+class PDController(LocalController):
+    """Joint-space PD servo: MuJoCo ``<position>`` actuators (kp, kv) track a fixed setpoint.
+
+    Each extension starts the robot at rest at the node's state, sets every actuator's
+    setpoint to the point ``step`` along the direction of the sample (the sample itself if it
+    is closer), plus optional Gaussian actuator noise, and simulates ``horizon`` physics steps.
+    With critically damped gains the robot settles (nearly) at the setpoint. The planning
+    state is the joints' qpos; coordinate i is driven by actuator i.
+
+    Args:
+        model: the compiled MuJoCo model. Actuator i must be a position servo
+            (``<position>``, affine bias) on the joint whose qpos is planning coordinate i.
+        space: the planning state space.
+        step: the largest setpoint move, positive, in state-space units.
+        qpos_adr: (d,) qpos addresses of the planning coordinates.
+        horizon: physics steps per extension, >= 1.
+        noise_std: standard deviation of a Gaussian offset added to each setpoint, per
+            extension, in state-space units (0 = deterministic).
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        space: StateSpace,
+        step: float,
+        qpos_adr: Sequence[int],
+        *,
+        horizon: int = 30,
+        noise_std: float = 0.0,
+    ) -> None:
+        if not np.isfinite(step) or step <= 0:
+            raise ConfigurationError(f"step must be a positive number, got {step!r}")
+        if int(horizon) != horizon or horizon < 1:
+            raise ConfigurationError(f"horizon must be an integer >= 1, got {horizon!r}")
+        if not np.isfinite(noise_std) or noise_std < 0:
+            raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
+        qpos_adr = np.asarray(qpos_adr, dtype=int)
+        if len(qpos_adr) != space.dim or model.nu != space.dim:
+            raise ConfigurationError(
+                f"the PD controller needs one position actuator per planning coordinate: the "
+                f"model has {model.nu} actuators for {space.dim} coordinates"
+            )
+        for i in range(model.nu):
+            joint = model.actuator_trnid[i, 0]
+            is_servo = (
+                model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT
+                and model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
+                and model.actuator_gainprm[i, 0] > 0
+                and model.actuator_biasprm[i, 1] < 0
+            )
+            if not is_servo or model.jnt_qposadr[joint] != qpos_adr[i]:
+                raise ConfigurationError(
+                    f"actuator {i} ({model.actuator(i).name!r}) must be a <position> servo with "
+                    f"kp > 0 on the joint of planning coordinate {i}"
+                )
+        self.model = model
+        self.space = space
+        self.step = float(step)
+        self.qpos_adr = qpos_adr
+        self.horizon = int(horizon)
+        self.noise_std = float(noise_std)
+
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._nstate = mujoco.mj_stateSize(model, spec)
+        self._qpos_offset = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
+        data = mujoco.MjData(model)
+        mujoco.mj_resetData(model, data)
+        self._template = np.empty(self._nstate)
+        mujoco.mj_getState(model, data, self._template, spec)
+        self._data = data
+        self._datas = [mujoco.MjData(model) for _ in range(max(1, os.cpu_count() or 1))]
+        self._low = np.where(space.wrap, -np.inf, space.low)
+        self._high = np.where(space.wrap, np.inf, space.high)
+
+    def setpoints(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator
+    ) -> np.ndarray:
+        """(B, d) the servo setpoints for these extensions (noise included, kept in bounds)."""
+        points = steer(self.space, states, targets, self.step)
+        if self.noise_std > 0:
+            points = points + rng.normal(0.0, self.noise_std, size=points.shape)
+        return np.clip(points, self._low, self._high)
+
+    def simulate(self, states: np.ndarray, setpoints: np.ndarray) -> np.ndarray:
+        """Physics only: start at rest at ``states``, track ``setpoints`` for ``horizon`` steps.
+
+        Args:
+            states: (B, d) planning states (joint positions).
+            setpoints: (B, d) actuator setpoints.
+
+        Returns:
+            (B, horizon + 1, d) joint positions, first the start.
+        """
+        states = np.asarray(states, dtype=float)
+        n = len(states)
+        init = np.tile(self._template, (n, 1))
+        init[:, self._qpos_offset + self.qpos_adr] = states
+        control = np.ascontiguousarray(np.asarray(setpoints, dtype=float)[:, None, :])
+        threaded = n >= _THREADED_BATCH and len(self._datas) > 1
+        out, _ = rollout.rollout(
+            self.model,
+            self._datas if threaded else self._data,
+            init,
+            control,
+            nstep=self.horizon,
+            persistent_pool=threaded,
+        )
+        qpos = out[:, :, self._qpos_offset + self.qpos_adr]
+        return np.concatenate([states[:, None, :], qpos], axis=1)
+
+    def move(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return self.simulate(states, self.setpoints(states, targets, rng))
+
+    def config(self) -> dict[str, object]:
+        return {
+            "type": type(self).__name__,
+            "step": self.step,
+            "horizon": self.horizon,
+            "noise_std": self.noise_std,
+            "timestep": float(self.model.opt.timestep),
+            "kp": self.model.actuator_gainprm[:, 0].tolist(),
+            "kv": (-self.model.actuator_biasprm[:, 2]).tolist(),
+        }

@@ -1,0 +1,228 @@
+"""The Domain protocol: a state space, a start state and a generative model ``extend``."""
+
+from __future__ import annotations
+
+import abc
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.regions import Region
+
+__all__ = [
+    "Domain",
+    "RegionEntry",
+    "StateSpace",
+    "Terminal",
+    "Transition",
+    "first_region_entry",
+]
+
+
+class Terminal(enum.IntEnum):
+    """What kind of state an extension ended in. Any non-zero kind stops its branch."""
+
+    NONE = 0
+    GOAL = 1
+    HAZARD = 2  # a puddle or an obstacle
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """An axis-aligned box of planning states; coordinates with ``wrap`` are angles on a circle.
+
+    Args:
+        low: (d,) lower bounds.
+        high: (d,) upper bounds. A wrapped coordinate has period ``high - low``.
+        wrap: (d,) which coordinates wrap around; default none.
+    """
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    wrap: tuple[bool, ...] = ()
+
+    def __post_init__(self) -> None:
+        low = np.asarray(self.low, dtype=float).reshape(-1)
+        high = np.asarray(self.high, dtype=float).reshape(-1)
+        wrap = np.zeros(len(low), bool) if len(self.wrap) == 0 else np.asarray(self.wrap, bool)
+        if low.shape != high.shape or wrap.shape != low.shape or len(low) == 0:
+            raise ConfigurationError(
+                f"StateSpace low, high and wrap need the same length >= 1, got {self.low}, "
+                f"{self.high}, {self.wrap}"
+            )
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low < high)):
+            raise ConfigurationError(
+                f"StateSpace bounds must be finite with low < high, got {self.low}, {self.high}"
+            )
+        object.__setattr__(self, "low", tuple(low.tolist()))
+        object.__setattr__(self, "high", tuple(high.tolist()))
+        object.__setattr__(self, "wrap", tuple(bool(w) for w in wrap))
+
+    @property
+    def dim(self) -> int:
+        return len(self.low)
+
+    @property
+    def period(self) -> np.ndarray:
+        """(d,) the period of each wrapped coordinate, inf for the others."""
+        span = np.asarray(self.high) - np.asarray(self.low)
+        return np.where(self.wrap, span, np.inf)
+
+    @property
+    def volume(self) -> float:
+        return float(np.prod(np.asarray(self.high) - np.asarray(self.low)))
+
+    def sample_uniform(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """(n, d) states drawn uniformly from the box."""
+        return rng.uniform(self.low, self.high, size=(n, self.dim))
+
+    def difference(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """b - a, with wrapped coordinates taken the short way round, in [-period/2, period/2)."""
+        diff = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+        if any(self.wrap):
+            period = self.period
+            wrapped = diff - period * np.floor(diff / period + 0.5)
+            diff = np.where(self.wrap, wrapped, diff)
+        return diff
+
+    def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Euclidean distance with wrap-around, over the last axis."""
+        return np.linalg.norm(self.difference(a, b), axis=-1)
+
+    def normalize(self, states: np.ndarray) -> np.ndarray:
+        """Wrapped coordinates mapped back into [low, high); the others are left as they are."""
+        states = np.asarray(states, dtype=float)
+        if not any(self.wrap):
+            return states
+        low, period = np.asarray(self.low), self.period
+        wrapped = low + np.mod(states - low, np.where(self.wrap, period, 1.0))
+        return np.where(self.wrap, wrapped, states)
+
+    def contains(self, states: np.ndarray) -> np.ndarray:
+        """(N,) whether each state lies in the closed box (wrapped coordinates always do)."""
+        s = np.asarray(states, dtype=float).reshape(-1, self.dim)
+        inside = (s >= np.asarray(self.low)) & (s <= np.asarray(self.high))
+        return np.all(inside | np.asarray(self.wrap), axis=1)
+
+    def path_length(self, path: np.ndarray) -> float:
+        """Length of a polyline of states (K, d): the sum of its wrapped segment lengths."""
+        path = np.asarray(path, dtype=float)
+        if len(path) < 2:
+            return 0.0
+        return float(self.distance(path[:-1], path[1:]).sum())
+
+
+class Transition(NamedTuple):
+    """The outcome of a batch of extensions.
+
+    Attributes:
+        next_states: (B, d) the states reached (for a terminal one, where it entered).
+        rewards: (B,) the reward of each transition.
+        terminal: (B,) int8 Terminal codes.
+        valid: (B,) False where the extension failed (did not move, or diverged); such
+            rows must not enter the tree.
+    """
+
+    next_states: np.ndarray
+    rewards: np.ndarray
+    terminal: np.ndarray
+    valid: np.ndarray
+
+
+class Domain(abc.ABC):
+    """A robot task: a state space, a start, a discount and a generative model.
+
+    Subclasses set ``space``, ``start`` and ``gamma`` and implement ``extend`` (the local
+    controller moving the robot from each state toward each target, with the rewards) and
+    ``classify`` (the terminal kind of given states). Nothing in the algorithm modules knows
+    more about a robot than this.
+
+    ``min_move`` is the smallest move that counts as a successful extension: ``extend``
+    marks shorter ones invalid, and ConstructRRST does not even try to extend a node that
+    lies within ``min_move`` of its sample (the sample is already reached).
+    """
+
+    space: StateSpace
+    start: np.ndarray
+    gamma: float
+    min_move: float = 0.0
+
+    @abc.abstractmethod
+    def extend(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator
+    ) -> Transition:
+        """ExtendTowards for a batch.
+
+        Args:
+            states: (B, d) non-terminal planning states to move from.
+            targets: (B, d) the random samples to move toward.
+            rng: the source of any transition noise.
+        """
+
+    @abc.abstractmethod
+    def classify(self, states: np.ndarray) -> np.ndarray:
+        """(N,) int8 Terminal codes of the given (N, d) states."""
+
+    def config(self) -> dict[str, Any]:
+        """A JSON-able description of the domain, for metrics files."""
+        return {"type": type(self).__name__}
+
+
+class RegionEntry(NamedTuple):
+    """Where a batch of piecewise-linear motions first enters one of a set of regions.
+
+    Attributes:
+        segment: (B,) index j of the first segment path[j] -> path[j+1] that enters a
+            region, or -1 where the motion enters none.
+        t: (B,) the parameter on that segment of the state to stop at: 1 when the segment's
+            end is inside the region, else the middle of the chord the segment cuts through
+            it (inside, since the regions are convex). Undefined where segment is -1.
+        code: (B,) the code of the region entered, 0 where none.
+    """
+
+    segment: np.ndarray
+    t: np.ndarray
+    code: np.ndarray
+
+
+def first_region_entry(
+    path: np.ndarray, regions: Sequence[Region], codes: Sequence[int]
+) -> RegionEntry:
+    """The first entry of each motion into any of ``regions``, tested on every segment.
+
+    Args:
+        path: (B, K, 2) planar positions along each motion (K >= 2 samples).
+        regions: the regions to test.
+        codes: one non-zero int code per region.
+    """
+    path = np.asarray(path, dtype=float)
+    n_batch, n_points = path.shape[:2]
+    n_seg = n_points - 1
+    p0 = path[:, :-1].reshape(-1, 2)
+    p1 = path[:, 1:].reshape(-1, 2)
+    best_t0 = np.full(len(p0), np.inf)
+    best_t = np.zeros(len(p0))
+    best_code = np.zeros(len(p0), dtype=np.int8)
+    for region, code in zip(regions, codes, strict=True):
+        t0, t1 = region.segment_interval(p0, p1)
+        hit = (t0 < t1) & (t0 < best_t0)
+        if not hit.any():
+            continue
+        chord_mid = 0.5 * (np.where(hit, t0, 0.0) + np.where(hit, t1, 0.0))
+        stop = np.where(region.contains(p1), 1.0, chord_mid)
+        best_t0 = np.where(hit, t0, best_t0)
+        best_t = np.where(hit, stop, best_t)
+        best_code = np.where(hit, np.int8(code), best_code)
+    hit = (best_code != 0).reshape(n_batch, n_seg)
+    any_hit = hit.any(axis=1)
+    segment = np.where(any_hit, hit.argmax(axis=1), -1)
+    flat = np.arange(n_batch) * n_seg + np.maximum(segment, 0)
+    return RegionEntry(
+        segment=segment,
+        t=np.where(any_hit, best_t[flat], 1.0),
+        code=np.where(any_hit, best_code[flat], 0).astype(np.int8),
+    )

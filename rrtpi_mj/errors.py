@@ -1,0 +1,19 @@
+"""The package's exception hierarchy: every error it raises on purpose derives from RRTPIError."""
+
+from __future__ import annotations
+
+
+class RRTPIError(Exception):
+    """Base class of every error rrtpi_mj raises on purpose."""
+
+
+class ConfigurationError(RRTPIError, ValueError):
+    """An argument, region, preset or option is invalid; the message says what to change."""
+
+
+class RRSTStalledError(RRTPIError, RuntimeError):
+    """ConstructRRST drew far more samples than it could turn into nodes."""
+
+
+class OutputDirectoryError(RRTPIError, FileExistsError):
+    """The requested output directory exists and is not empty."""

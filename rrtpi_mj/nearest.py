@@ -1,0 +1,156 @@
+"""GrowingKDTree: exact nearest neighbours over a point set that grows one batch at a time.
+
+pykdtree's k-d trees are static, so the index is a logarithmic method (Bentley and Saxe):
+the newest points sit in a small buffer searched by brute force, and older points in a few
+static k-d trees ("levels") whose sizes fall geometrically from the oldest to the newest.
+When the buffer fills it becomes a level, and a level is merged into the one before it while
+that one is less than ``growth`` times its size. So there are at most about
+``log_growth(n / buffer_size) + 1`` levels, each point is rebuilt O(log n) times in all, and a
+query costs a few k-d tree descents plus a bounded brute-force scan: flat as n grows.
+
+Wrapped coordinates (angles) are handled exactly by also querying each point shifted by
+plus and minus the period on every wrapped axis.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from pykdtree.kdtree import KDTree
+
+from rrtpi_mj.errors import ConfigurationError
+
+__all__ = ["GrowingKDTree"]
+
+
+class GrowingKDTree:
+    """Exact Euclidean nearest-neighbour index supporting insertion.
+
+    Args:
+        dim: the dimension d of the points.
+        period: (d,) period of each wrapped coordinate, ``inf`` (or None for all) where the
+            coordinate does not wrap. Points must lie within one period on wrapped axes.
+        buffer_size: points kept in the brute-force buffer before it becomes a k-d tree.
+        growth: the size ratio between consecutive levels.
+        leafsize: pykdtree's leaf size.
+    """
+
+    def __init__(
+        self,
+        dim: int,
+        *,
+        period: np.ndarray | None = None,
+        buffer_size: int = 256,
+        growth: int = 32,
+        leafsize: int = 16,
+    ) -> None:
+        if dim < 1:
+            raise ConfigurationError(f"dim must be >= 1, got {dim}")
+        if buffer_size < 1 or growth < 2:
+            raise ConfigurationError("buffer_size must be >= 1 and growth >= 2")
+        self.dim = int(dim)
+        self.buffer_size = int(buffer_size)
+        self.growth = int(growth)
+        self.leafsize = int(leafsize)
+        period = np.full(dim, np.inf) if period is None else np.asarray(period, dtype=float)
+        if period.shape != (dim,) or np.any(period <= 0):
+            raise ConfigurationError(f"period must be (dim,) positive values or inf, got {period}")
+        self.period = period
+        wrapped = np.flatnonzero(np.isfinite(period))
+        shifts = []
+        for combo in itertools.product((0.0, 1.0, -1.0), repeat=len(wrapped)):
+            shift = np.zeros(dim)
+            shift[wrapped] = np.asarray(combo) * period[wrapped]
+            shifts.append(shift)
+        self._shifts = np.array(shifts)  # (S, d), the zero shift first
+        self._points = np.empty((max(1024, buffer_size), dim))
+        self._n = 0
+        self._levels: list[tuple[int, int, KDTree]] = []  # (start, end, tree), oldest first
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def n_levels(self) -> int:
+        """The number of static k-d trees currently held."""
+        return len(self._levels)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(n, d) every point, in insertion order (a view: do not modify)."""
+        return self._points[: self._n]
+
+    def add(self, points: np.ndarray) -> None:
+        """Insert (m, d) points; their ids continue the insertion order."""
+        points = np.asarray(points, dtype=float).reshape(-1, self.dim)
+        while self._n + len(points) > len(self._points):
+            grown = np.empty((2 * len(self._points), self.dim))
+            grown[: self._n] = self._points[: self._n]
+            self._points = grown
+        self._points[self._n : self._n + len(points)] = points
+        self._n += len(points)
+        while self._n - self._indexed_end >= self.buffer_size:
+            self._flush(self._indexed_end + self.buffer_size)
+
+    @property
+    def _indexed_end(self) -> int:
+        return self._levels[-1][1] if self._levels else 0
+
+    def _flush(self, end: int) -> None:
+        """Turn points [indexed_end, end) into a level, merging smaller levels into it."""
+        start = self._indexed_end
+        while self._levels:
+            prev_start, prev_end, _ = self._levels[-1]
+            if prev_end - prev_start >= self.growth * (end - start):
+                break
+            self._levels.pop()
+            start = prev_start
+        data = np.ascontiguousarray(self._points[start:end])
+        self._levels.append((start, end, KDTree(data, leafsize=self.leafsize)))
+
+    def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest inserted point to each query point.
+
+        Args:
+            points: (q, d) query points.
+
+        Returns:
+            dist: (q,) Euclidean (wrapped) distances; idx: (q,) int64 insertion ids.
+            Ties go to the oldest point.
+
+        Raises:
+            ConfigurationError: if the index is empty.
+        """
+        if self._n == 0:
+            raise ConfigurationError("query on an empty GrowingKDTree: add points first")
+        queries = np.asarray(points, dtype=float).reshape(-1, self.dim)
+        n_q = len(queries)
+        best_d = np.full(n_q, np.inf)
+        best_i = np.zeros(n_q, dtype=np.int64)
+        shifted = np.ascontiguousarray((queries[None, :, :] + self._shifts[:, None, :]).reshape(-1, self.dim))
+        n_s = len(self._shifts)
+        for start, _end, tree in self._levels:
+            dist, idx = tree.query(shifted, k=1)
+            dist = dist.reshape(n_s, n_q)
+            which = dist.argmin(axis=0)
+            d = dist[which, np.arange(n_q)]
+            i = idx.reshape(n_s, n_q)[which, np.arange(n_q)].astype(np.int64) + start
+            better = d < best_d
+            best_d = np.where(better, d, best_d)
+            best_i = np.where(better, i, best_i)
+        lo = self._indexed_end
+        if lo < self._n:
+            buf = self._points[lo : self._n]
+            diff = buf[None, :, :] - queries[:, None, :]
+            if len(self._shifts) > 1:
+                wrap = np.isfinite(self.period)
+                p = np.where(wrap, self.period, 1.0)
+                diff = np.where(wrap, diff - p * np.floor(diff / p + 0.5), diff)
+            sq = np.einsum("qnd,qnd->qn", diff, diff)
+            j = sq.argmin(axis=1)
+            d = np.sqrt(sq[np.arange(n_q), j])
+            better = d < best_d
+            best_d = np.where(better, d, best_d)
+            best_i = np.where(better, j + lo, best_i)
+        return best_d, best_i

@@ -1,0 +1,335 @@
+"""Planar regions (Box, Capsule, Disc): exact point and segment tests, and drawing outlines.
+
+Every region is an *open* set: a point on its boundary is outside. This matches the paper's
+code (``x > 50 && x < 70``) and makes "entered the region" mean "strictly inside". All the
+regions are convex, so a straight segment meets one in a single interval of its parameter,
+which is what ``segment_interval`` returns; the domains use it to detect terminal states
+along the physical motion, between substeps, and not only at the end of an extension.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rrtpi_mj.errors import ConfigurationError
+
+__all__ = ["Box", "Capsule", "Disc", "Region", "region_from_dict"]
+
+
+def _point(value: Any, what: str) -> tuple[float, float]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"{what} must be a pair of numbers, got {value!r}") from exc
+    if arr.shape != (2,):
+        raise ConfigurationError(f"{what} must be a pair of numbers (x, y), got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"{what} must be finite, got {value!r}")
+    return float(arr[0]), float(arr[1])
+
+
+def _positive(value: Any, what: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"{what} must be a positive number, got {value!r}") from exc
+    if not math.isfinite(number) or number <= 0:
+        raise ConfigurationError(f"{what} must be a positive finite number, got {value!r}")
+    return number
+
+
+def _as_points(points: Any) -> np.ndarray:
+    arr = np.asarray(points, dtype=float)
+    return arr.reshape(-1, 2) if arr.ndim == 1 else arr
+
+
+def _clip_interval(t0: np.ndarray, t1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Intersect open intervals (t0, t1) with the segment's [0, 1]; empty ones come out t0 >= t1."""
+    return np.maximum(t0, 0.0), np.minimum(t1, 1.0)
+
+
+def _slab_interval(
+    p0: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Open interval of t where lo < p0 + t d < hi on every axis (unclipped).
+
+    Args:
+        p0: (N, 2) segment starts.
+        d: (N, 2) segment directions (end - start).
+        lo, hi: (2,) or (N, 2) open box corners.
+    """
+    # An axis the segment does not move along is either always inside or never.
+    still = d == 0
+    safe_d = np.where(still, 1.0, d)
+    ta = (lo - p0) / safe_d
+    tb = (hi - p0) / safe_d
+    enter = np.minimum(ta, tb)
+    leave = np.maximum(ta, tb)
+    inside = (p0 > lo) & (p0 < hi)
+    enter = np.where(still, np.where(inside, -np.inf, np.inf), enter)
+    leave = np.where(still, np.where(inside, np.inf, -np.inf), leave)
+    return enter.max(axis=1), leave.min(axis=1)
+
+
+def _disc_interval(
+    p0: np.ndarray, d: np.ndarray, center: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Open interval of t where |p0 + t d - center| < radius (unclipped)."""
+    f = p0 - center
+    a = np.einsum("ij,ij->i", d, d)
+    b = np.einsum("ij,ij->i", f, d)
+    c = np.einsum("ij,ij->i", f, f) - radius * radius
+    disc = b * b - a * c
+    moving = a > 0
+    root = np.sqrt(np.where(disc > 0, disc, 0.0))
+    safe_a = np.where(moving, a, 1.0)
+    t0 = np.where(disc > 0, (-b - root) / safe_a, np.inf)
+    t1 = np.where(disc > 0, (-b + root) / safe_a, -np.inf)
+    # A point that does not move is inside for every t or for none.
+    t0 = np.where(moving, t0, np.where(c < 0, -np.inf, np.inf))
+    t1 = np.where(moving, t1, np.where(c < 0, np.inf, -np.inf))
+    return t0, t1
+
+
+class Region(abc.ABC):
+    """An open convex planar region."""
+
+    kind: str = ""
+
+    @abc.abstractmethod
+    def contains(self, points: Any) -> np.ndarray:
+        """Whether each point is strictly inside.
+
+        Args:
+            points: (N, 2) points, or one (2,) point.
+
+        Returns:
+            (N,) bool.
+        """
+
+    @abc.abstractmethod
+    def segment_interval(self, starts: Any, ends: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Where each segment is inside: the parameter interval (t0, t1) within [0, 1].
+
+        The segment is ``starts + t * (ends - starts)``. A segment that never enters the
+        region has ``t0 >= t1``.
+
+        Args:
+            starts: (N, 2) segment starts.
+            ends: (N, 2) segment ends.
+
+        Returns:
+            t0, t1: (N,) each.
+        """
+
+    @abc.abstractmethod
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The axis-aligned bounding box (lo, hi), each (2,)."""
+
+    @abc.abstractmethod
+    def outline(self, n: int = 64) -> np.ndarray:
+        """A closed polygon tracing the boundary, (K, 2), for drawing."""
+
+    @abc.abstractmethod
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description; ``region_from_dict`` inverts it."""
+
+    def intersects_segment(self, starts: Any, ends: Any) -> np.ndarray:
+        """Whether each segment passes through the region's interior, (N,) bool."""
+        t0, t1 = self.segment_interval(starts, ends)
+        return t0 < t1
+
+
+@dataclass(frozen=True)
+class Box(Region):
+    """The open axis-aligned box lo < p < hi.
+
+    Args:
+        lo: (x, y) lower corner.
+        hi: (x, y) upper corner, greater than lo on both axes.
+    """
+
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    kind = "box"
+
+    def __post_init__(self) -> None:
+        lo = _point(self.lo, "Box lo")
+        hi = _point(self.hi, "Box hi")
+        if not (lo[0] < hi[0] and lo[1] < hi[1]):
+            raise ConfigurationError(
+                f"Box needs lo < hi on both axes, got lo={lo}, hi={hi}; swap or widen the corners"
+            )
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+
+    def contains(self, points: Any) -> np.ndarray:
+        p = _as_points(points)
+        lo, hi = np.asarray(self.lo), np.asarray(self.hi)
+        return np.all((p > lo) & (p < hi), axis=1)
+
+    def segment_interval(self, starts: Any, ends: Any) -> tuple[np.ndarray, np.ndarray]:
+        p0, p1 = _as_points(starts), _as_points(ends)
+        t0, t1 = _slab_interval(p0, p1 - p0, np.asarray(self.lo), np.asarray(self.hi))
+        return _clip_interval(t0, t1)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.lo), np.asarray(self.hi)
+
+    def outline(self, n: int = 64) -> np.ndarray:
+        (x0, y0), (x1, y1) = self.lo, self.hi
+        return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+
+    @property
+    def center(self) -> np.ndarray:
+        return (np.asarray(self.lo) + np.asarray(self.hi)) / 2
+
+    @property
+    def half_size(self) -> np.ndarray:
+        return (np.asarray(self.hi) - np.asarray(self.lo)) / 2
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "box", "lo": list(self.lo), "hi": list(self.hi)}
+
+
+@dataclass(frozen=True)
+class Disc(Region):
+    """The open disc |p - center| < radius.
+
+    Args:
+        center: (x, y).
+        radius: positive.
+    """
+
+    center: tuple[float, float]
+    radius: float
+    kind = "disc"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _point(self.center, "Disc center"))
+        object.__setattr__(self, "radius", _positive(self.radius, "Disc radius"))
+
+    def contains(self, points: Any) -> np.ndarray:
+        p = _as_points(points) - np.asarray(self.center)
+        return np.einsum("ij,ij->i", p, p) < self.radius**2
+
+    def segment_interval(self, starts: Any, ends: Any) -> tuple[np.ndarray, np.ndarray]:
+        p0, p1 = _as_points(starts), _as_points(ends)
+        t0, t1 = _disc_interval(p0, p1 - p0, np.asarray(self.center), self.radius)
+        return _clip_interval(t0, t1)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        c = np.asarray(self.center)
+        return c - self.radius, c + self.radius
+
+    def outline(self, n: int = 64) -> np.ndarray:
+        a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        return np.asarray(self.center) + self.radius * np.column_stack([np.cos(a), np.sin(a)])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "disc", "center": list(self.center), "radius": self.radius}
+
+
+@dataclass(frozen=True)
+class Capsule(Region):
+    """The open set of points closer than ``radius`` to the segment a-b (a stadium).
+
+    Args:
+        a: (x, y) one end of the core segment.
+        b: (x, y) the other end (may equal a: then it is a disc).
+        radius: positive.
+    """
+
+    a: tuple[float, float]
+    b: tuple[float, float]
+    radius: float
+    kind = "capsule"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "a", _point(self.a, "Capsule a"))
+        object.__setattr__(self, "b", _point(self.b, "Capsule b"))
+        object.__setattr__(self, "radius", _positive(self.radius, "Capsule radius"))
+
+    @property
+    def _axis(self) -> tuple[np.ndarray, float]:
+        ab = np.asarray(self.b) - np.asarray(self.a)
+        return ab, float(np.hypot(*ab))
+
+    def contains(self, points: Any) -> np.ndarray:
+        p = _as_points(points) - np.asarray(self.a)
+        ab, length = self._axis
+        if length == 0:
+            t = np.zeros(len(p))
+        else:
+            t = np.clip(p @ ab / (length * length), 0.0, 1.0)
+        rel = p - t[:, None] * ab
+        return np.einsum("ij,ij->i", rel, rel) < self.radius**2
+
+    def segment_interval(self, starts: Any, ends: Any) -> tuple[np.ndarray, np.ndarray]:
+        p0, p1 = _as_points(starts), _as_points(ends)
+        d = p1 - p0
+        a, b = np.asarray(self.a), np.asarray(self.b)
+        ab, length = self._axis
+        # The capsule is the union of two end discs and the open rectangle between them;
+        # it is convex, so the union of the three intervals is a single interval.
+        pieces = [_disc_interval(p0, d, a, self.radius), _disc_interval(p0, d, b, self.radius)]
+        if length > 0:
+            u = ab / length
+            v = np.array([-u[1], u[0]])
+            rot = np.column_stack([u, v])  # world -> local: x @ rot
+            lo = np.array([0.0, -self.radius])
+            hi = np.array([length, self.radius])
+            pieces.append(_slab_interval((p0 - a) @ rot, d @ rot, lo, hi))
+        t0 = np.full(len(p0), np.inf)
+        t1 = np.full(len(p0), -np.inf)
+        for s0, s1 in pieces:
+            s0, s1 = _clip_interval(s0, s1)
+            hit = s0 < s1
+            t0 = np.where(hit, np.minimum(t0, s0), t0)
+            t1 = np.where(hit, np.maximum(t1, s1), t1)
+        return t0, t1
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        a, b = np.asarray(self.a), np.asarray(self.b)
+        return np.minimum(a, b) - self.radius, np.maximum(a, b) + self.radius
+
+    def outline(self, n: int = 64) -> np.ndarray:
+        a, b = np.asarray(self.a), np.asarray(self.b)
+        ab, length = self._axis
+        heading = math.atan2(ab[1], ab[0]) if length > 0 else 0.0
+        half = max(n // 2, 8)
+        arc_b = heading + np.linspace(-np.pi / 2, np.pi / 2, half)
+        arc_a = heading + np.linspace(np.pi / 2, 3 * np.pi / 2, half)
+        return np.vstack(
+            [
+                b + self.radius * np.column_stack([np.cos(arc_b), np.sin(arc_b)]),
+                a + self.radius * np.column_stack([np.cos(arc_a), np.sin(arc_a)]),
+            ]
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "capsule", "a": list(self.a), "b": list(self.b), "radius": self.radius}
+
+
+def region_from_dict(data: dict[str, Any]) -> Region:
+    """Rebuild a region from ``Region.to_dict()``.
+
+    Raises:
+        ConfigurationError: on an unknown type or missing fields.
+    """
+    kind = data.get("type")
+    try:
+        if kind == "box":
+            return Box(data["lo"], data["hi"])
+        if kind == "disc":
+            return Disc(data["center"], data["radius"])
+        if kind == "capsule":
+            return Capsule(data["a"], data["b"], data["radius"])
+    except KeyError as exc:
+        raise ConfigurationError(f"region {data!r} lacks the field {exc}") from exc
+    raise ConfigurationError(f"unknown region type {kind!r}; use 'box', 'disc' or 'capsule'")

@@ -1,0 +1,212 @@
+"""ConstructRRST (the paper's Algorithm 2): a Rapidly-exploring Random Sample Tree biased by g."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from rrtpi_mj.domains.base import Domain, Terminal
+from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
+from rrtpi_mj.fpe import Experience
+from rrtpi_mj.nearest import GrowingKDTree
+
+__all__ = ["TERMINAL_NEAREST", "RRSTStats", "Tree", "construct_rrst"]
+
+#: What to do with a sample whose nearest node is terminal:
+#: "skip" draws another sample (the paper's code), "live" extends the nearest live node.
+TERMINAL_NEAREST = ("skip", "live")
+
+Sampler = Callable[[int, np.random.Generator], np.ndarray]
+Progress = Callable[[int, int], None]
+
+_SAMPLE_BLOCK = 1024
+
+
+@dataclass(frozen=True)
+class Tree:
+    """A tree of states; node 0 is the root (the start state).
+
+    Attributes:
+        states: (N, d) node states.
+        parents: (N,) int64 parent of each node, -1 for the root.
+        rewards: (N,) reward of the transition into each node (0 for the root).
+        terminal: (N,) int8 Terminal code of each node; terminal nodes have no children.
+    """
+
+    states: np.ndarray
+    parents: np.ndarray
+    rewards: np.ndarray
+    terminal: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+    def path(self, node: int) -> np.ndarray:
+        """(K,) node indices from the root to ``node``."""
+        if not 0 <= node < len(self):
+            raise IndexError(f"node {node} is not in a tree of {len(self)} nodes")
+        chain = [int(node)]
+        while self.parents[chain[-1]] >= 0:
+            chain.append(int(self.parents[chain[-1]]))
+        return np.array(chain[::-1], dtype=np.int64)
+
+    def depths(self) -> np.ndarray:
+        """(N,) the number of edges from the root to each node (parents precede children)."""
+        depth = np.zeros(len(self), dtype=np.int64)
+        for i in range(1, len(self)):
+            depth[i] = depth[self.parents[i]] + 1
+        return depth
+
+    def experience(self) -> Experience:
+        """D: one (parent state, child state, reward, child terminal) tuple per edge."""
+        child = np.arange(1, len(self))
+        return Experience(
+            states=self.states[self.parents[child]],
+            next_states=self.states[child],
+            rewards=self.rewards[child],
+            terminal=self.terminal[child] != Terminal.NONE,
+        )
+
+
+class RRSTStats(NamedTuple):
+    """Counters of one tree's construction.
+
+    Attributes:
+        samples_drawn: samples drawn from g.
+        skipped_terminal: samples dropped because their nearest node was terminal ("skip").
+        already_reached: samples dropped because a node already lies within the domain's
+            ``min_move`` of them (the particle set is discrete, so dense trees meet this often).
+        failed_extensions: extensions that did not move or diverged (not added).
+        seconds: wall time.
+    """
+
+    samples_drawn: int
+    skipped_terminal: int
+    already_reached: int
+    failed_extensions: int
+    seconds: float
+
+
+def construct_rrst(
+    domain: Domain,
+    sampler: Sampler,
+    samples: int,
+    rng: np.random.Generator,
+    *,
+    terminal_nearest: str = "skip",
+    batch: int = 1,
+    max_draws: int | None = None,
+    progress: Progress | None = None,
+) -> tuple[Tree, RRSTStats]:
+    """Grow a tree of ``samples`` new nodes from ``domain.start``, sampling targets from g.
+
+    Each round draws ``batch`` samples from g, finds each one's nearest node through a
+    growing k-d tree, and extends those nodes toward their samples with the domain's local
+    controller (``domain.extend``, which also gives the reward). Successful extensions become
+    nodes; terminal nodes are never extended. ``batch=1`` is exactly Algorithm 2; with a larger
+    batch the nearest nodes of one round are found before that round's nodes are added.
+
+    A sample that a node already lies on (within ``domain.min_move``) is dropped without an
+    extension. A sample whose nearest node is terminal is skipped (``terminal_nearest="skip"``, the
+    paper's code, which keeps the tree's Voronoi bias) or given to the nearest live node
+    (``"live"``). Either way ``samples`` counts nodes added, so the tree ends with
+    ``samples + 1`` nodes.
+
+    Args:
+        domain: the generative model.
+        sampler: draws (n, d) samples from g with the given generator.
+        samples: nodes to add, >= 1.
+        rng: the randomness of sampling and of the transitions.
+        terminal_nearest: "skip" or "live".
+        batch: extensions per round, >= 1.
+        max_draws: give up after this many samples (default 100 per node plus 10000).
+        progress: called as progress(nodes_added, samples) now and then.
+
+    Raises:
+        ConfigurationError: on invalid options.
+        RRSTStalledError: if ``max_draws`` samples are drawn before the tree is complete.
+    """
+    if int(samples) != samples or samples < 1:
+        raise ConfigurationError(f"samples must be an integer >= 1, got {samples!r}")
+    if int(batch) != batch or batch < 1:
+        raise ConfigurationError(f"batch must be an integer >= 1, got {batch!r}")
+    if terminal_nearest not in TERMINAL_NEAREST:
+        raise ConfigurationError(
+            f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}"
+        )
+    samples, batch = int(samples), int(batch)
+    max_draws = 100 * samples + 10_000 if max_draws is None else int(max_draws)
+    skip = terminal_nearest == "skip"
+    started = time.perf_counter()
+
+    space = domain.space
+    n_total = samples + 1
+    states = np.empty((n_total, space.dim))
+    parents = np.full(n_total, -1, dtype=np.int64)
+    rewards = np.zeros(n_total)
+    terminal = np.zeros(n_total, dtype=np.int8)
+    states[0] = domain.start
+    index = GrowingKDTree(space.dim, period=space.period)
+    index.add(states[:1])
+    # With "skip" every node is indexed (index id == node id); with "live" only live nodes.
+    index_node = np.zeros(n_total, dtype=np.int64)
+
+    n = 1
+    drawn = skipped = reached = failed = 0
+    pending = np.empty((0, space.dim))
+    report_every = max(1, samples // 100)
+    next_report = report_every
+    while n < n_total:
+        if drawn >= max_draws:
+            raise RRSTStalledError(
+                f"ConstructRRST drew {drawn} samples but added only {n - 1} of {samples} nodes: "
+                "g puts nearly all its mass where the nearest nodes are terminal. Use "
+                "terminal_nearest='live', or more particles"
+            )
+        want = min(batch, n_total - n, max_draws - drawn)
+        if len(pending) < want:
+            pending = np.concatenate([pending, sampler(max(_SAMPLE_BLOCK, want), rng)])
+        targets, pending = pending[:want], pending[want:]
+        drawn += want
+        dist, hits = index.query(targets)
+        near = hits if skip else index_node[hits]
+        keep = dist > domain.min_move
+        reached += int(want - keep.sum())
+        if skip:
+            live = terminal[near] == Terminal.NONE
+            skipped += int((keep & ~live).sum())
+            keep &= live
+        if not keep.all():
+            targets, near = targets[keep], near[keep]
+            if len(near) == 0:
+                continue
+        outcome = domain.extend(states[near], targets, rng)
+        ok = np.asarray(outcome.valid, dtype=bool)
+        failed += int(len(ok) - ok.sum())
+        k = int(ok.sum())
+        if k == 0:
+            continue
+        new = np.arange(n, n + k)
+        states[new] = space.normalize(outcome.next_states[ok])
+        parents[new] = near[ok]
+        rewards[new] = outcome.rewards[ok]
+        terminal[new] = outcome.terminal[ok]
+        if skip:
+            index.add(states[new])
+        else:
+            alive = new[terminal[new] == Terminal.NONE]
+            index_node[len(index) : len(index) + len(alive)] = alive
+            index.add(states[alive])
+        n += k
+        if progress is not None and n - 1 >= next_report:
+            progress(n - 1, samples)
+            next_report = n - 1 + report_every
+    if progress is not None:
+        progress(samples, samples)
+    tree = Tree(states=states, parents=parents, rewards=rewards, terminal=terminal)
+    stats = RRSTStats(drawn, skipped, reached, failed, time.perf_counter() - started)
+    return tree, stats

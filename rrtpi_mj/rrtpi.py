@@ -1,0 +1,343 @@
+"""RRTPI (the paper's Algorithm 3): g from V, ConstructRRST, Fitted Policy Evaluation, repeat."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rrtpi_mj.domains.base import Domain, Terminal
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.fpe import ValueFunction, fitted_policy_evaluation
+from rrtpi_mj.particles import ParticlePdf
+from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, construct_rrst
+
+__all__ = ["BEST_LEAF_RULES", "RRTPI", "IterationRecord", "Progress", "Result", "best_leaf"]
+
+#: How the "best" node of a tree is chosen:
+#: "value": the node with the highest V (the paper's metric);
+#: "goal-value": the goal node whose parent has the highest V;
+#: "goal-shortest": the goal node with the shortest tree path.
+#: The goal rules fall back to "value" on a tree with no goal node.
+BEST_LEAF_RULES = ("value", "goal-value", "goal-shortest")
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A progress event: ``phase`` is "rrst" (done/total nodes) or "fpe" (iteration done)."""
+
+    iteration: int
+    iterations: int
+    phase: str
+    done: int
+    total: int
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One RRTPI iteration.
+
+    Attributes:
+        iteration: 1-based index.
+        tree_size: nodes in the tree, the root included.
+        samples_drawn, skipped_terminal, already_reached, failed_extensions: ConstructRRST's
+            counters (see RRSTStats).
+        goal_nodes: terminal goal nodes in the tree.
+        fpe_iterations: regressions Fitted Policy Evaluation used.
+        fpe_stopped: why FPE stopped: "tolerance", "plateau" or "cap".
+        rrst_seconds, fpe_seconds, seconds: wall times (seconds = the whole iteration).
+        best_path_length: the length of the tree path to the best node under the run's rule.
+        reached_goal: whether that node is in the goal.
+    """
+
+    iteration: int
+    tree_size: int
+    samples_drawn: int
+    skipped_terminal: int
+    already_reached: int
+    failed_extensions: int
+    goal_nodes: int
+    fpe_iterations: int
+    fpe_stopped: str
+    rrst_seconds: float
+    fpe_seconds: float
+    seconds: float
+    best_path_length: float
+    reached_goal: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def best_leaf(tree: Tree, values: np.ndarray, rule: str = "value", space: Any = None) -> int:
+    """The index of the best node of ``tree`` under ``rule`` (see BEST_LEAF_RULES).
+
+    Args:
+        tree: the tree.
+        values: (N,) V at the tree's nodes.
+        rule: one of BEST_LEAF_RULES.
+        space: the StateSpace, for path lengths (needed by "goal-shortest").
+
+    Raises:
+        ConfigurationError: on an unknown rule.
+    """
+    if rule not in BEST_LEAF_RULES:
+        raise ConfigurationError(f"unknown best-leaf rule {rule!r}; choose one of {BEST_LEAF_RULES}")
+    goals = np.flatnonzero(tree.terminal == Terminal.GOAL)
+    if rule == "value" or len(goals) == 0:
+        return int(np.argmax(values))
+    if rule == "goal-value":
+        return int(goals[np.argmax(values[tree.parents[goals]])])
+    # goal-shortest: cumulative edge length from the root; parents precede children.
+    step = np.zeros(len(tree))
+    step[1:] = space.distance(tree.states[tree.parents[1:]], tree.states[1:])
+    cost = np.zeros(len(tree))
+    for i in range(1, len(tree)):
+        cost[i] = cost[tree.parents[i]] + step[i]
+    return int(goals[np.argmin(cost[goals])])
+
+
+@dataclass
+class Result:
+    """What an RRTPI run returns: one tree, V and record per iteration.
+
+    Attributes:
+        domain: the domain it ran on.
+        trees: the tree of every iteration.
+        values: V after every iteration (V fitted on that iteration's tree).
+        history: one IterationRecord per iteration.
+        stats: ConstructRRST's counters per iteration.
+        rule: the best-leaf rule used by best_path() by default.
+        config: the run's settings.
+    """
+
+    domain: Domain
+    trees: list[Tree] = field(default_factory=list)
+    values: list[ValueFunction] = field(default_factory=list)
+    history: list[IterationRecord] = field(default_factory=list)
+    stats: list[RRSTStats] = field(default_factory=list)
+    rule: str = "value"
+    config: dict[str, Any] = field(default_factory=dict)
+
+    def _check(self) -> None:
+        if not self.trees:
+            raise ConfigurationError("this Result holds no iteration yet")
+
+    def value(self, states: np.ndarray) -> np.ndarray:
+        """(n,) the final V at (n, d) states."""
+        self._check()
+        return self.values[-1](states)
+
+    def best_node(self, rule: str | None = None, iteration: int = -1) -> int:
+        """The index of the best node of one iteration's tree (default the last)."""
+        self._check()
+        tree = self.trees[iteration]
+        values = self.values[iteration](tree.states)
+        return best_leaf(tree, values, rule or self.rule, self.domain.space)
+
+    def best_path(self, rule: str | None = None, iteration: int = -1) -> np.ndarray:
+        """(K, d) the tree path from the root (the start) to the best node: the paper's trajectory."""
+        tree = self.trees[iteration] if self.trees else None
+        node = self.best_node(rule, iteration)
+        assert tree is not None
+        return tree.states[tree.path(node)]
+
+    def path_length(self, rule: str | None = None, iteration: int = -1) -> float:
+        """The length of best_path() (Euclidean, with wrap-around), the paper's metric."""
+        return self.domain.space.path_length(self.best_path(rule, iteration))
+
+    def path_reaches_goal(self, rule: str | None = None, iteration: int = -1) -> bool:
+        """Whether best_path() ends in the goal."""
+        end = self.best_path(rule, iteration)[-1]
+        return bool(self.domain.classify(end[None])[0] == Terminal.GOAL)
+
+    @property
+    def reached_goal(self) -> bool:
+        """True if best_path() ends in the goal."""
+        return self.path_reaches_goal()
+
+
+class RRTPI:
+    """Policy iteration with RRST samples (Algorithm 3).
+
+    V starts at 0. Each iteration builds g proportional to V from a resampled particle set,
+    grows a new RRST of ``samples`` nodes from the start biased by g, and evaluates V on its
+    experience by Fitted Policy Evaluation.
+
+    Args:
+        domain: the robot task (e.g. ``PuddleWorld.preset("paper")``).
+        samples: nodes added to each tree, >= 1.
+        seed: the seed of every random choice (same seed, same result, bit for bit).
+        particles: M, the size of the particle set for g.
+        regressor: any scikit-learn regressor for V (default a regression tree,
+            ``min_samples_split=30``, as in the paper's code).
+        gamma: the discount; default the domain's.
+        tolerance: FPE stops when V changes by less than this on the samples (sup norm).
+        max_fpe_iterations: FPE's cap on regressions per iteration.
+        fpe_patience: FPE also stops after this many iterations without a new minimum of
+            the change (None: never); see ``fitted_policy_evaluation``.
+        mask_terminal: V(s') = 0 at terminal s' (False: the paper code's unmasked targets).
+        warm_start: start each FPE from the previous iteration's V (the first from 0).
+        terminal_nearest: "skip" (the paper's code) or "live"; see ``construct_rrst``.
+        batch: extensions per ConstructRRST round (1 = exactly Algorithm 2).
+        best: the default best-leaf rule of the Result (see BEST_LEAF_RULES).
+
+    Raises:
+        ConfigurationError: on invalid arguments.
+    """
+
+    def __init__(
+        self,
+        domain: Domain,
+        samples: int = 3000,
+        *,
+        seed: int = 0,
+        particles: int = 20000,
+        regressor: Any | None = None,
+        gamma: float | None = None,
+        tolerance: float = 1e-3,
+        max_fpe_iterations: int = 500,
+        fpe_patience: int | None = 20,
+        mask_terminal: bool = True,
+        warm_start: bool = True,
+        terminal_nearest: str = "skip",
+        batch: int = 1,
+        best: str = "value",
+    ) -> None:
+        if not isinstance(domain, Domain):
+            raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
+        for name, number in (("samples", samples), ("particles", particles), ("batch", batch),
+                             ("max_fpe_iterations", max_fpe_iterations)):
+            if isinstance(number, bool) or not isinstance(number, (int, np.integer)) or number < 1:
+                raise ConfigurationError(f"{name} must be an integer >= 1, got {number!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
+        gamma = domain.gamma if gamma is None else gamma
+        if not (isinstance(gamma, (int, float)) and 0 <= gamma < 1):
+            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        if not (isinstance(tolerance, (int, float)) and np.isfinite(tolerance) and tolerance >= 0):
+            raise ConfigurationError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
+        if fpe_patience is not None and (
+            isinstance(fpe_patience, bool) or not isinstance(fpe_patience, (int, np.integer)) or fpe_patience < 1
+        ):
+            raise ConfigurationError(f"fpe_patience must be an integer >= 1 or None, got {fpe_patience!r}")
+        if terminal_nearest not in TERMINAL_NEAREST:
+            raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
+        if best not in BEST_LEAF_RULES:
+            raise ConfigurationError(f"best must be one of {BEST_LEAF_RULES}, got {best!r}")
+        if regressor is not None and not (hasattr(regressor, "fit") and hasattr(regressor, "predict")):
+            raise ConfigurationError(f"regressor must have fit and predict (scikit-learn API), got {regressor!r}")
+        self.domain = domain
+        self.samples = int(samples)
+        self.seed = int(seed)
+        self.particles = int(particles)
+        self.regressor = regressor
+        self.gamma = float(gamma)
+        self.tolerance = float(tolerance)
+        self.max_fpe_iterations = int(max_fpe_iterations)
+        self.fpe_patience = None if fpe_patience is None else int(fpe_patience)
+        self.mask_terminal = bool(mask_terminal)
+        self.warm_start = bool(warm_start)
+        self.terminal_nearest = terminal_nearest
+        self.batch = int(batch)
+        self.best = best
+
+    def config(self) -> dict[str, Any]:
+        """The run's settings, JSON-able."""
+        return {
+            "samples": self.samples,
+            "seed": self.seed,
+            "particles": self.particles,
+            "regressor": repr(self.regressor) if self.regressor is not None else "DecisionTreeRegressor(min_samples_split=30)",
+            "gamma": self.gamma,
+            "tolerance": self.tolerance,
+            "max_fpe_iterations": self.max_fpe_iterations,
+            "fpe_patience": self.fpe_patience,
+            "mask_terminal": self.mask_terminal,
+            "warm_start": self.warm_start,
+            "terminal_nearest": self.terminal_nearest,
+            "batch": self.batch,
+            "best": self.best,
+            "domain": self.domain.config(),
+        }
+
+    def run(self, iterations: int = 5, *, callback: Callable[[Progress], None] | None = None) -> Result:
+        """Run ``iterations`` rounds of RRTPI from V = 0.
+
+        Args:
+            iterations: >= 1.
+            callback: receives Progress events (for progress bars).
+
+        Raises:
+            ConfigurationError: if iterations < 1.
+        """
+        if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
+            raise ConfigurationError(f"iterations must be an integer >= 1, got {iterations!r}")
+        result = Result(domain=self.domain, rule=self.best, config={**self.config(), "iterations": int(iterations)})
+        value: ValueFunction | None = None
+        for it in range(1, int(iterations) + 1):
+            started = time.perf_counter()
+            # Independent streams per iteration and purpose, fixed by (seed, iteration).
+            seq = np.random.SeedSequence(self.seed, spawn_key=(it,))
+            pdf_seq, tree_seq, fpe_seq = seq.spawn(3)
+            pdf = ParticlePdf.from_value(
+                self.domain.space, value, self.particles, np.random.default_rng(pdf_seq)
+            )
+
+            def report(done: int, total: int, it: int = it) -> None:
+                if callback is not None:
+                    callback(Progress(it, int(iterations), "rrst", done, total))
+
+            tree, stats = construct_rrst(
+                self.domain,
+                pdf.sample,
+                self.samples,
+                np.random.default_rng(tree_seq),
+                terminal_nearest=self.terminal_nearest,
+                batch=self.batch,
+                progress=report,
+            )
+            fpe_started = time.perf_counter()
+            fpe = fitted_policy_evaluation(
+                tree.experience(),
+                gamma=self.gamma,
+                regressor=self.regressor,
+                tolerance=self.tolerance,
+                max_iterations=self.max_fpe_iterations,
+                patience=self.fpe_patience,
+                mask_terminal=self.mask_terminal,
+                initial=value if self.warm_start else None,
+                random_state=int(fpe_seq.generate_state(1)[0] >> 1),
+            )
+            value = fpe.value
+            if callback is not None:
+                callback(Progress(it, int(iterations), "fpe", fpe.iterations, self.max_fpe_iterations))
+            node_values = value(tree.states)
+            node = best_leaf(tree, node_values, self.best, self.domain.space)
+            path = tree.states[tree.path(node)]
+            now = time.perf_counter()
+            result.trees.append(tree)
+            result.values.append(value)
+            result.stats.append(stats)
+            result.history.append(
+                IterationRecord(
+                    iteration=it,
+                    tree_size=len(tree),
+                    samples_drawn=stats.samples_drawn,
+                    skipped_terminal=stats.skipped_terminal,
+                    already_reached=stats.already_reached,
+                    failed_extensions=stats.failed_extensions,
+                    goal_nodes=int(np.sum(tree.terminal == Terminal.GOAL)),
+                    fpe_iterations=fpe.iterations,
+                    fpe_stopped=fpe.stopped,
+                    rrst_seconds=stats.seconds,
+                    fpe_seconds=now - fpe_started,
+                    seconds=now - started,
+                    best_path_length=self.domain.space.path_length(path),
+                    reached_goal=bool(self.domain.classify(path[-1:])[0] == Terminal.GOAL),
+                )
+            )
+        return result
