@@ -10,6 +10,7 @@ from sklearn.base import clone
 from sklearn.tree import DecisionTreeRegressor
 
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.validation import positive_int
 
 __all__ = ["Experience", "FPEResult", "ValueFunction", "default_regressor", "fitted_policy_evaluation"]
 
@@ -127,10 +128,9 @@ def fitted_policy_evaluation(
         raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
     if not (np.isfinite(tolerance) and tolerance >= 0):
         raise ConfigurationError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
-    if patience is not None and (int(patience) != patience or patience < 1):
-        raise ConfigurationError(f"patience must be an integer >= 1 or None, got {patience!r}")
-    if int(max_iterations) != max_iterations or max_iterations < 1:
-        raise ConfigurationError(f"max FPE iterations must be an integer >= 1, got {max_iterations!r}")
+    if patience is not None:
+        patience = positive_int(patience, "patience")
+    max_iterations = positive_int(max_iterations, "max FPE iterations")
 
     base = default_regressor() if regressor is None else regressor
     if not (hasattr(base, "fit") and hasattr(base, "predict")):

@@ -117,7 +117,8 @@ class GrowingKDTree:
 
         Returns:
             dist: (q,) Euclidean (wrapped) distances; idx: (q,) int64 insertion ids.
-            Ties go to the oldest point.
+            Between levels a tie goes to the older point; within one k-d tree, to any of
+            the tied points.
 
         Raises:
             ConfigurationError: if the index is empty.

@@ -8,6 +8,7 @@ import numpy as np
 
 from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.validation import positive_int
 
 __all__ = ["ParticlePdf"]
 
@@ -52,9 +53,7 @@ class ParticlePdf:
         Raises:
             ConfigurationError: if n_particles < 1.
         """
-        if int(n_particles) != n_particles or n_particles < 1:
-            raise ConfigurationError(f"particles must be an integer >= 1, got {n_particles!r}")
-        uniform = space.sample_uniform(int(n_particles), rng)
+        uniform = space.sample_uniform(positive_int(n_particles, "particles"), rng)
         values = np.zeros(len(uniform)) if value is None else np.asarray(value(uniform), dtype=float)
         weights = values - values.min()
         total = weights.sum()

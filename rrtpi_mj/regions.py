@@ -53,9 +53,7 @@ def _clip_interval(t0: np.ndarray, t1: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return np.maximum(t0, 0.0), np.minimum(t1, 1.0)
 
 
-def _slab_interval(
-    p0: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _slab_interval(p0: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Open interval of t where lo < p0 + t d < hi on every axis (unclipped).
 
     Args:
@@ -76,9 +74,7 @@ def _slab_interval(
     return enter.max(axis=1), leave.min(axis=1)
 
 
-def _disc_interval(
-    p0: np.ndarray, d: np.ndarray, center: np.ndarray, radius: float
-) -> tuple[np.ndarray, np.ndarray]:
+def _disc_interval(p0: np.ndarray, d: np.ndarray, center: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Open interval of t where |p0 + t d - center| < radius (unclipped)."""
     f = p0 - center
     a = np.einsum("ij,ij->i", d, d)
@@ -162,9 +158,7 @@ class Box(Region):
         lo = _point(self.lo, "Box lo")
         hi = _point(self.hi, "Box hi")
         if not (lo[0] < hi[0] and lo[1] < hi[1]):
-            raise ConfigurationError(
-                f"Box needs lo < hi on both axes, got lo={lo}, hi={hi}; swap or widen the corners"
-            )
+            raise ConfigurationError(f"Box needs lo < hi on both axes, got lo={lo}, hi={hi}; swap or widen the corners")
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
 

@@ -8,17 +8,23 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
 from rrtpi_mj.fpe import Experience
 from rrtpi_mj.nearest import GrowingKDTree
+from rrtpi_mj.validation import positive_int
 
 __all__ = ["TERMINAL_NEAREST", "RRSTStats", "Tree", "construct_rrst"]
 
-#: What to do with a sample whose nearest node is terminal:
-#: "skip" draws another sample (the paper's code), "live" extends the nearest live node.
-TERMINAL_NEAREST = ("skip", "live")
+#: What to do with a sample whose nearest node is terminal: "live" (the default) extends the
+#: nearest live node toward it; "skip" drops it and draws another (the paper's code, which
+#: counted draws rather than nodes). Because ``samples`` counts nodes, "skip" can stall once g
+#: concentrates its mass next to the goal's terminal nodes: on the paper preset (kinematic,
+#: 5 x 3000) seed 5 drew 310000 samples for 2086 nodes, and seeds 2 and 3 needed 13x and 3.8x
+#: the draws of the others.
+TERMINAL_NEAREST = ("live", "skip")
 
 Sampler = Callable[[int, np.random.Generator], np.ndarray]
 Progress = Callable[[int, int], None]
@@ -97,7 +103,7 @@ def construct_rrst(
     samples: int,
     rng: np.random.Generator,
     *,
-    terminal_nearest: str = "skip",
+    terminal_nearest: str = "live",
     batch: int = 1,
     max_draws: int | None = None,
     progress: Progress | None = None,
@@ -111,17 +117,17 @@ def construct_rrst(
     batch the nearest nodes of one round are found before that round's nodes are added.
 
     A sample that a node already lies on (within ``domain.min_move``) is dropped without an
-    extension. A sample whose nearest node is terminal is skipped (``terminal_nearest="skip"``, the
-    paper's code, which keeps the tree's Voronoi bias) or given to the nearest live node
-    (``"live"``). Either way ``samples`` counts nodes added, so the tree ends with
-    ``samples + 1`` nodes.
+    extension. A sample whose nearest node is terminal is given to the nearest live node
+    (``terminal_nearest="live"``, the default) or skipped (``"skip"``, the paper's code; see
+    TERMINAL_NEAREST for why it is not the default). Either way ``samples`` counts nodes
+    added, so the tree ends with ``samples + 1`` nodes.
 
     Args:
         domain: the generative model.
         sampler: draws (n, d) samples from g with the given generator.
         samples: nodes to add, >= 1.
         rng: the randomness of sampling and of the transitions.
-        terminal_nearest: "skip" or "live".
+        terminal_nearest: "live" or "skip".
         batch: extensions per round, >= 1.
         max_draws: give up after this many samples (default 100 per node plus 10000).
         progress: called as progress(nodes_added, samples) now and then.
@@ -130,16 +136,29 @@ def construct_rrst(
         ConfigurationError: on invalid options.
         RRSTStalledError: if ``max_draws`` samples are drawn before the tree is complete.
     """
-    if int(samples) != samples or samples < 1:
-        raise ConfigurationError(f"samples must be an integer >= 1, got {samples!r}")
-    if int(batch) != batch or batch < 1:
-        raise ConfigurationError(f"batch must be an integer >= 1, got {batch!r}")
+    samples = positive_int(samples, "samples")
+    batch = positive_int(batch, "batch")
     if terminal_nearest not in TERMINAL_NEAREST:
-        raise ConfigurationError(
-            f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}"
-        )
-    samples, batch = int(samples), int(batch)
+        raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
     max_draws = 100 * samples + 10_000 if max_draws is None else int(max_draws)
+    # pykdtree parallelises every query with OpenMP. For the one-to-few-point queries of this
+    # loop that costs more than it gains, and on a loaded machine the threads' barrier waits
+    # made a query take 1 ms instead of 7 us (measured): query on one thread.
+    with threadpool_limits(limits=1, user_api="openmp"):
+        return _grow(domain, sampler, samples, rng, terminal_nearest, batch, max_draws, progress)
+
+
+def _grow(
+    domain: Domain,
+    sampler: Sampler,
+    samples: int,
+    rng: np.random.Generator,
+    terminal_nearest: str,
+    batch: int,
+    max_draws: int,
+    progress: Progress | None,
+) -> tuple[Tree, RRSTStats]:
+    """The loop of construct_rrst, on validated arguments."""
     skip = terminal_nearest == "skip"
     started = time.perf_counter()
 
@@ -163,9 +182,10 @@ def construct_rrst(
     while n < n_total:
         if drawn >= max_draws:
             raise RRSTStalledError(
-                f"ConstructRRST drew {drawn} samples but added only {n - 1} of {samples} nodes: "
-                "g puts nearly all its mass where the nearest nodes are terminal. Use "
-                "terminal_nearest='live', or more particles"
+                f"ConstructRRST drew {drawn} samples but added only {n - 1} of {samples} nodes "
+                f"({skipped} skipped because their nearest node was terminal, {reached} already "
+                "reached by a node): g puts nearly all its mass where the tree cannot grow. Use "
+                "terminal_nearest='live' and more particles"
             )
         want = min(batch, n_total - n, max_draws - drawn)
         if len(pending) < want:

@@ -14,6 +14,7 @@ from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction, fitted_policy_evaluation
 from rrtpi_mj.particles import ParticlePdf
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, construct_rrst
+from rrtpi_mj.validation import finite_float, positive_int
 
 __all__ = ["BEST_LEAF_RULES", "RRTPI", "IterationRecord", "Progress", "Result", "best_leaf"]
 
@@ -181,7 +182,7 @@ class RRTPI:
             the change (None: never); see ``fitted_policy_evaluation``.
         mask_terminal: V(s') = 0 at terminal s' (False: the paper code's unmasked targets).
         warm_start: start each FPE from the previous iteration's V (the first from 0).
-        terminal_nearest: "skip" (the paper's code) or "live"; see ``construct_rrst``.
+        terminal_nearest: "live" (default) or "skip" (the paper's code); see ``construct_rrst``.
         batch: extensions per ConstructRRST round (1 = exactly Algorithm 2).
         best: the default best-leaf rule of the Result (see BEST_LEAF_RULES).
 
@@ -203,27 +204,25 @@ class RRTPI:
         fpe_patience: int | None = 20,
         mask_terminal: bool = True,
         warm_start: bool = True,
-        terminal_nearest: str = "skip",
+        terminal_nearest: str = "live",
         batch: int = 1,
         best: str = "value",
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
-        for name, number in (("samples", samples), ("particles", particles), ("batch", batch),
-                             ("max_fpe_iterations", max_fpe_iterations)):
-            if isinstance(number, bool) or not isinstance(number, (int, np.integer)) or number < 1:
-                raise ConfigurationError(f"{name} must be an integer >= 1, got {number!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
-        gamma = domain.gamma if gamma is None else gamma
-        if not (isinstance(gamma, (int, float)) and 0 <= gamma < 1):
+        samples = positive_int(samples, "samples")
+        particles = positive_int(particles, "particles")
+        batch = positive_int(batch, "batch")
+        max_fpe_iterations = positive_int(max_fpe_iterations, "max_fpe_iterations")
+        seed = positive_int(seed, "seed", minimum=0)
+        if fpe_patience is not None:
+            fpe_patience = positive_int(fpe_patience, "fpe_patience")
+        gamma = finite_float(domain.gamma if gamma is None else gamma, "gamma")
+        if not 0 <= gamma < 1:
             raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
-        if not (isinstance(tolerance, (int, float)) and np.isfinite(tolerance) and tolerance >= 0):
+        tolerance = finite_float(tolerance, "tolerance")
+        if tolerance < 0:
             raise ConfigurationError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
-        if fpe_patience is not None and (
-            isinstance(fpe_patience, bool) or not isinstance(fpe_patience, (int, np.integer)) or fpe_patience < 1
-        ):
-            raise ConfigurationError(f"fpe_patience must be an integer >= 1 or None, got {fpe_patience!r}")
         if terminal_nearest not in TERMINAL_NEAREST:
             raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
         if best not in BEST_LEAF_RULES:
@@ -251,7 +250,9 @@ class RRTPI:
             "samples": self.samples,
             "seed": self.seed,
             "particles": self.particles,
-            "regressor": repr(self.regressor) if self.regressor is not None else "DecisionTreeRegressor(min_samples_split=30)",
+            "regressor": repr(self.regressor)
+            if self.regressor is not None
+            else "DecisionTreeRegressor(min_samples_split=30)",
             "gamma": self.gamma,
             "tolerance": self.tolerance,
             "max_fpe_iterations": self.max_fpe_iterations,
@@ -274,22 +275,19 @@ class RRTPI:
         Raises:
             ConfigurationError: if iterations < 1.
         """
-        if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
-            raise ConfigurationError(f"iterations must be an integer >= 1, got {iterations!r}")
-        result = Result(domain=self.domain, rule=self.best, config={**self.config(), "iterations": int(iterations)})
+        iterations = positive_int(iterations, "iterations")
+        result = Result(domain=self.domain, rule=self.best, config={**self.config(), "iterations": iterations})
         value: ValueFunction | None = None
-        for it in range(1, int(iterations) + 1):
+        for it in range(1, iterations + 1):
             started = time.perf_counter()
             # Independent streams per iteration and purpose, fixed by (seed, iteration).
             seq = np.random.SeedSequence(self.seed, spawn_key=(it,))
             pdf_seq, tree_seq, fpe_seq = seq.spawn(3)
-            pdf = ParticlePdf.from_value(
-                self.domain.space, value, self.particles, np.random.default_rng(pdf_seq)
-            )
+            pdf = ParticlePdf.from_value(self.domain.space, value, self.particles, np.random.default_rng(pdf_seq))
 
             def report(done: int, total: int, it: int = it) -> None:
                 if callback is not None:
-                    callback(Progress(it, int(iterations), "rrst", done, total))
+                    callback(Progress(it, iterations, "rrst", done, total))
 
             tree, stats = construct_rrst(
                 self.domain,
@@ -314,7 +312,7 @@ class RRTPI:
             )
             value = fpe.value
             if callback is not None:
-                callback(Progress(it, int(iterations), "fpe", fpe.iterations, self.max_fpe_iterations))
+                callback(Progress(it, iterations, "fpe", fpe.iterations, self.max_fpe_iterations))
             node_values = value(tree.states)
             node = best_leaf(tree, node_values, self.best, self.domain.space)
             path = tree.states[tree.path(node)]

@@ -12,6 +12,7 @@ from mujoco import rollout
 from rrtpi_mj.controllers.base import LocalController, steer
 from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.validation import positive_int
 
 __all__ = ["PDController"]
 
@@ -51,8 +52,7 @@ class PDController(LocalController):
     ) -> None:
         if not np.isfinite(step) or step <= 0:
             raise ConfigurationError(f"step must be a positive number, got {step!r}")
-        if int(horizon) != horizon or horizon < 1:
-            raise ConfigurationError(f"horizon must be an integer >= 1, got {horizon!r}")
+        horizon = positive_int(horizon, "horizon")
         if not np.isfinite(noise_std) or noise_std < 0:
             raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
         qpos_adr = np.asarray(qpos_adr, dtype=int)
@@ -93,9 +93,7 @@ class PDController(LocalController):
         self._low = np.where(space.wrap, -np.inf, space.low)
         self._high = np.where(space.wrap, np.inf, space.high)
 
-    def setpoints(
-        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator
-    ) -> np.ndarray:
+    def setpoints(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """(B, d) the servo setpoints for these extensions (noise included, kept in bounds)."""
         points = steer(self.space, states, targets, self.step)
         if self.noise_std > 0:

@@ -51,13 +51,10 @@ class StateSpace:
         wrap = np.zeros(len(low), bool) if len(self.wrap) == 0 else np.asarray(self.wrap, bool)
         if low.shape != high.shape or wrap.shape != low.shape or len(low) == 0:
             raise ConfigurationError(
-                f"StateSpace low, high and wrap need the same length >= 1, got {self.low}, "
-                f"{self.high}, {self.wrap}"
+                f"StateSpace low, high and wrap need the same length >= 1, got {self.low}, {self.high}, {self.wrap}"
             )
         if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low < high)):
-            raise ConfigurationError(
-                f"StateSpace bounds must be finite with low < high, got {self.low}, {self.high}"
-            )
+            raise ConfigurationError(f"StateSpace bounds must be finite with low < high, got {self.low}, {self.high}")
         object.__setattr__(self, "low", tuple(low.tolist()))
         object.__setattr__(self, "high", tuple(high.tolist()))
         object.__setattr__(self, "wrap", tuple(bool(w) for w in wrap))
@@ -84,7 +81,7 @@ class StateSpace:
         """b - a, with wrapped coordinates taken the short way round, in [-period/2, period/2)."""
         diff = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
         if any(self.wrap):
-            period = self.period
+            period = np.where(self.wrap, self.period, 1.0)  # finite everywhere: no inf * 0
             wrapped = diff - period * np.floor(diff / period + 0.5)
             diff = np.where(self.wrap, wrapped, diff)
         return diff
@@ -98,8 +95,10 @@ class StateSpace:
         states = np.asarray(states, dtype=float)
         if not any(self.wrap):
             return states
-        low, period = np.asarray(self.low), self.period
-        wrapped = low + np.mod(states - low, np.where(self.wrap, period, 1.0))
+        low, high = np.asarray(self.low), np.asarray(self.high)
+        wrapped = low + np.mod(states - low, np.where(self.wrap, self.period, 1.0))
+        # np.mod of a value just below 0 can round up to a whole period: that is low again.
+        wrapped = np.where(wrapped >= high, low, wrapped)
         return np.where(self.wrap, wrapped, states)
 
     def contains(self, states: np.ndarray) -> np.ndarray:
@@ -150,11 +149,11 @@ class Domain(abc.ABC):
     start: np.ndarray
     gamma: float
     min_move: float = 0.0
+    #: names of the planning coordinates, for files and plots
+    state_names: tuple[str, ...] = ()
 
     @abc.abstractmethod
-    def extend(
-        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator
-    ) -> Transition:
+    def extend(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> Transition:
         """ExtendTowards for a batch.
 
         Args:
@@ -189,9 +188,7 @@ class RegionEntry(NamedTuple):
     code: np.ndarray
 
 
-def first_region_entry(
-    path: np.ndarray, regions: Sequence[Region], codes: Sequence[int]
-) -> RegionEntry:
+def first_region_entry(path: np.ndarray, regions: Sequence[Region], codes: Sequence[int]) -> RegionEntry:
     """The first entry of each motion into any of ``regions``, tested on every segment.
 
     Args:

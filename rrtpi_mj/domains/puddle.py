@@ -16,6 +16,7 @@ from rrtpi_mj.controllers.pd import PDController
 from rrtpi_mj.domains.base import Domain, StateSpace, Terminal, Transition, first_region_entry
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.regions import Box, Capsule, Disc, Region
+from rrtpi_mj.validation import finite_float
 
 __all__ = ["CONTROLLERS", "PRESETS", "PuddleWorld"]
 
@@ -40,16 +41,6 @@ GOAL_RGBA = (0.20, 0.72, 0.30, 0.9)
 #: dense trees, would otherwise add a duplicate node.
 MIN_MOVE = 1e-3
 _GOAL, _HAZARD = int(Terminal.GOAL), int(Terminal.HAZARD)
-
-
-def _finite(value: Any, what: str) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f"{what} must be a number, got {value!r}") from exc
-    if not math.isfinite(number):
-        raise ConfigurationError(f"{what} must be finite, got {value!r}")
-    return number
 
 
 def _add_region_geom(spec: mujoco.MjSpec, region: Region, name: str, rgba: Sequence[float], z: float) -> None:
@@ -121,6 +112,8 @@ class PuddleWorld(Domain):
         ConfigurationError: on any invalid argument, with what to change.
     """
 
+    state_names = ("x", "y")
+
     def __init__(
         self,
         start: Sequence[float] = (10.0, 10.0),
@@ -143,17 +136,17 @@ class PuddleWorld(Domain):
             raise ConfigurationError(f"bounds must be ((x_lo, y_lo), (x_hi, y_hi)), got {bounds!r}") from exc
         lo, hi = Box(lo, hi).lo, Box(lo, hi).hi  # validates: finite, lo < hi
         self.space = StateSpace(lo, hi)
-        self.gamma = _finite(gamma, "gamma")
+        self.gamma = finite_float(gamma, "gamma")
         if not 0 < self.gamma < 1:
             raise ConfigurationError(f"gamma must lie in (0, 1), got {gamma!r}")
-        self.step = _finite(step, "step")
+        self.step = finite_float(step, "step")
         if self.step <= 0:
             raise ConfigurationError(f"step must be positive, got {step!r}")
         self.min_move = MIN_MOVE * self.step
-        self.step_reward = _finite(step_reward, "step_reward")
-        self.goal_reward = _finite(goal_reward, "goal_reward")
-        self.puddle_reward = _finite(puddle_reward, "puddle_reward")
-        self.noise_std = _finite(noise_std, "noise_std")
+        self.step_reward = finite_float(step_reward, "step_reward")
+        self.goal_reward = finite_float(goal_reward, "goal_reward")
+        self.puddle_reward = finite_float(puddle_reward, "puddle_reward")
+        self.noise_std = finite_float(noise_std, "noise_std")
         if self.noise_std < 0:
             raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
 
@@ -204,8 +197,7 @@ class PuddleWorld(Domain):
             self.controller_name = "pd"
         else:
             raise ConfigurationError(
-                f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)} "
-                "or pass a LocalController"
+                f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)} or pass a LocalController"
             )
 
     @classmethod
@@ -252,9 +244,7 @@ class PuddleWorld(Domain):
         hit = entry.segment >= 0
         next_states = np.where(hit[:, None], stop, path[:, -1])
         codes = entry.code
-        valid = np.all(np.isfinite(path), axis=(1, 2)) & (
-            self.space.distance(states, next_states) >= self.min_move
-        )
+        valid = np.all(np.isfinite(path), axis=(1, 2)) & (self.space.distance(states, next_states) >= self.min_move)
         return Transition(next_states, self.reward_of(codes), codes, valid)
 
     # -- MuJoCo -----------------------------------------------------------------------------

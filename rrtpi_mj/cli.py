@@ -1,0 +1,260 @@
+"""The ``rrtpi-mj`` command line: ``rrtpi-mj run puddle [...]``."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rrtpi_mj.errors import RRTPIError
+
+__all__ = ["build_parser", "main"]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def _add_algorithm_options(parser: argparse.ArgumentParser) -> None:
+    from rrtpi_mj.rrst import TERMINAL_NEAREST
+    from rrtpi_mj.rrtpi import BEST_LEAF_RULES
+
+    group = parser.add_argument_group("RRTPI")
+    group.add_argument(
+        "--iterations", type=_positive_int, default=5, help="RRTPI iterations: a new tree and a new V each (default 5)"
+    )
+    group.add_argument("--samples", type=_positive_int, default=3000, help="nodes added to each tree (default 3000)")
+    group.add_argument(
+        "--particles",
+        type=_positive_int,
+        default=20000,
+        help="M, particles approximating g proportional to V (default 20000)",
+    )
+    group.add_argument(
+        "--seed",
+        type=_non_negative_int,
+        default=0,
+        help="seed of every random choice; same seed, same result (default 0)",
+    )
+    group.add_argument(
+        "--best",
+        choices=BEST_LEAF_RULES,
+        default="value",
+        help="which tree node is 'best': the highest-V node (the paper's), the goal "
+        "node whose parent has the highest V, or the goal node with the "
+        "shortest tree path (default value)",
+    )
+    group.add_argument(
+        "--terminal-nearest",
+        choices=TERMINAL_NEAREST,
+        default="live",
+        help="a sample whose nearest node is terminal: extend the nearest live node "
+        "(default live) or skip it (the paper's code; can stall once g "
+        "concentrates next to the goal)",
+    )
+    group.add_argument(
+        "--batch",
+        type=_positive_int,
+        default=1,
+        help="extensions per tree-growing round; 1 is exactly Algorithm 2 (default 1)",
+    )
+    group.add_argument(
+        "--tolerance",
+        type=_non_negative_float,
+        default=1e-3,
+        help="FPE stops when V changes less than this on the samples (default 1e-3)",
+    )
+    group.add_argument(
+        "--max-fpe-iterations",
+        type=_positive_int,
+        default=500,
+        help="FPE's cap on regressions per iteration (default 500)",
+    )
+    out = parser.add_argument_group("output")
+    out.add_argument(
+        "--out", type=Path, default=None, help="output directory (default runs/<robot>-<preset>-<controller>-seed<S>)"
+    )
+    out.add_argument("--force", action="store_true", help="replace a non-empty output directory")
+    out.add_argument("--no-figures", action="store_true", help="skip the PNG plots")
+    out.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``rrtpi-mj``."""
+    from rrtpi_mj.domains.puddle import CONTROLLERS, PRESETS
+
+    parser = argparse.ArgumentParser(
+        prog="rrtpi-mj",
+        description="RRTPI: policy iteration with samples from Rapidly-exploring Random Trees, on MuJoCo robots.",
+    )
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    run = commands.add_parser(
+        "run",
+        help="run RRTPI on a robot and write metrics, the best path and plots",
+        description="Run RRTPI on a robot model.",
+    )
+    robots = run.add_subparsers(dest="robot", metavar="ROBOT", required=True)
+    puddle = robots.add_parser(
+        "puddle",
+        help="a MuJoCo point mass in the 2-D puddle world",
+        description="RRTPI on the puddle world (state space (0,100)^2). Writes metrics.json, "
+        "best_path.csv, tree.npz and tree/value/best_path PNGs into the output directory.",
+    )
+    world = puddle.add_argument_group("world")
+    world.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="paper",
+        help="paper: one box puddle, start (10,10), goal x,y > 90 (default); "
+        "classic: the RLPy/Sutton capsule puddles scaled to (0,100)",
+    )
+    world.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default="pd",
+        help="local controller: pd (MuJoCo point mass, PD servo; default) or "
+        "kinematic (the paper code's straight step, no physics)",
+    )
+    world.add_argument(
+        "--noise-std",
+        type=_non_negative_float,
+        default=0.0,
+        help="pd only: Gaussian setpoint noise per extension, paper units (default 0)",
+    )
+    world.add_argument("--step", type=float, default=1.0, help="extension step length (default 1)")
+    _add_algorithm_options(puddle)
+    return parser
+
+
+class _ProgressBar:
+    """A tqdm bar over all the nodes of all iterations, fed by RRTPI's Progress events."""
+
+    def __init__(self, iterations: int, samples: int, enabled: bool) -> None:
+        from tqdm.auto import tqdm
+
+        # disable=None: shown on a terminal, silent when stderr is a file or a pipe (CI logs).
+        self.bar = tqdm(
+            total=iterations * samples,
+            unit="node",
+            disable=None if enabled else True,
+            dynamic_ncols=True,
+            mininterval=0.2,
+        )
+        self.samples = samples
+        self.iteration = 0
+
+    def __call__(self, event: Any) -> None:
+        if event.phase == "rrst":
+            if event.iteration != self.iteration:
+                self.iteration = event.iteration
+                self.bar.set_description(f"iteration {event.iteration}/{event.iterations}", refresh=False)
+            self.bar.update((event.iteration - 1) * self.samples + event.done - self.bar.n)
+        else:
+            self.bar.set_postfix_str(f"last FPE: {event.done} regressions", refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _run_puddle(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from rrtpi_mj.domains.puddle import PuddleWorld
+    from rrtpi_mj.rrtpi import RRTPI
+    from rrtpi_mj.run_directory import check_output_dir, write_run
+
+    out = args.out or Path("runs") / f"puddle-{args.preset}-{args.controller}-seed{args.seed}"
+    check_output_dir(out, force=args.force)
+    overrides: dict[str, Any] = {"controller": args.controller, "step": args.step}
+    if args.noise_std:
+        overrides["noise_std"] = args.noise_std
+    world = PuddleWorld.preset(args.preset, **overrides)
+    rrtpi = RRTPI(
+        world,
+        samples=args.samples,
+        seed=args.seed,
+        particles=args.particles,
+        tolerance=args.tolerance,
+        max_fpe_iterations=args.max_fpe_iterations,
+        terminal_nearest=args.terminal_nearest,
+        batch=args.batch,
+        best=args.best,
+    )
+    bar = _ProgressBar(args.iterations, args.samples, enabled=not args.quiet)
+    started = time.perf_counter()
+    try:
+        result = rrtpi.run(args.iterations, callback=bar)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - started
+    extra = {"robot": "puddle", "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
+    write_run(result, out, force=args.force, figures=not args.no_figures, extra=extra)
+
+    print(
+        f"puddle/{args.preset}, {args.controller} controller, {args.iterations} x {args.samples} samples, "
+        f"seed {args.seed}"
+    )
+    print(
+        f"{'iter':>4} {'nodes':>7} {'goal nodes':>10} {'FPE its':>7} {'FPE stop':>9} {'seconds':>8} {'path':>8}  goal"
+    )
+    for h in result.history:
+        print(
+            f"{h.iteration:>4} {h.tree_size:>7} {h.goal_nodes:>10} {h.fpe_iterations:>7} {h.fpe_stopped:>9} "
+            f"{h.seconds:>8.2f} {h.best_path_length:>8.2f}  {'yes' if h.reached_goal else 'no'}"
+        )
+    print(
+        f"best tree path ({args.best}): length {result.path_length():.2f}, "
+        f"{'reaches' if result.reached_goal else 'does not reach'} the goal; {wall:.1f} s"
+    )
+    print(f"wrote {out}/")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``rrtpi-mj``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "run" and args.robot == "puddle":
+            return _run_puddle(args, argv)
+    except RRTPIError as exc:
+        print(f"rrtpi-mj: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rrtpi-mj: interrupted; nothing was written", file=sys.stderr)
+        return 130
+    parser.error(f"unknown command {args.command!r}")
+    return 2  # pragma: no cover
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,156 @@
+"""A run's output directory: metrics.json, best_path.csv, tree.npz and figures, written atomically."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rrtpi_mj.errors import OutputDirectoryError
+from rrtpi_mj.rrtpi import BEST_LEAF_RULES, Result
+
+__all__ = ["check_output_dir", "run_summary", "write_run"]
+
+
+def check_output_dir(out_dir: str | Path, *, force: bool = False) -> Path:
+    """Refuse an output path that is a file, or a non-empty directory unless ``force``.
+
+    Raises:
+        OutputDirectoryError: with what to do instead.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputDirectoryError(f"output path {out} exists and is not a directory; choose another --out")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise OutputDirectoryError(
+            f"output directory {out} exists and is not empty; pass --force to replace it, or choose another --out"
+        )
+    return out
+
+
+def _versions() -> dict[str, str]:
+    import mujoco
+    import sklearn
+
+    from rrtpi_mj import __version__
+
+    return {
+        "rrtpi_mj": __version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "scikit-learn": sklearn.__version__,
+    }
+
+
+def run_summary(result: Result) -> dict[str, Any]:
+    """The JSON-able metrics of a Result: its config, the best path under every rule, the history."""
+    best = {}
+    for rule in BEST_LEAF_RULES:
+        best[rule] = {
+            "path_length": result.path_length(rule),
+            "reached_goal": result.path_reaches_goal(rule),
+            "nodes": len(result.best_path(rule)),
+        }
+    return {
+        "config": result.config,
+        "best_rule": result.rule,
+        "path_length": result.path_length(),
+        "reached_goal": result.reached_goal,
+        "best_paths": best,
+        "iterations": len(result.history),
+        "seconds": float(sum(h.seconds for h in result.history)),
+        "history": [h.to_dict() for h in result.history],
+        "versions": _versions(),
+    }
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"cannot serialise {type(value).__name__}")
+
+
+def write_run(
+    result: Result,
+    out_dir: str | Path,
+    *,
+    force: bool = False,
+    figures: bool = True,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write a run directory; nothing is left behind if writing fails.
+
+    Everything is written into a hidden staging directory beside ``out_dir`` and renamed into
+    place at the end, so ``out_dir`` holds either the complete run or what it held before.
+
+    Args:
+        result: the finished run.
+        out_dir: the directory to write.
+        force: replace a non-empty ``out_dir``.
+        figures: also write tree.png, value.png and best_path.png.
+        extra: more JSON-able fields for metrics.json (e.g. the command line).
+
+    Returns:
+        ``out_dir`` as a Path.
+
+    Raises:
+        OutputDirectoryError: see ``check_output_dir``.
+    """
+    out = check_output_dir(out_dir, force=force)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        metrics = {**(extra or {}), **run_summary(result)}
+        with open(staging / "metrics.json", "w") as fh:
+            json.dump(metrics, fh, indent=2, default=_json_default)
+            fh.write("\n")
+
+        tree = result.trees[-1]
+        node_values = result.values[-1](tree.states)
+        nodes = tree.path(result.best_node())
+        names = list(result.domain.state_names or [f"s{i}" for i in range(tree.states.shape[1])])
+        with open(staging / "best_path.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["node", *names, "value", "reward", "terminal"])
+            for node in nodes:
+                writer.writerow(
+                    [
+                        int(node),
+                        *(f"{x:.10g}" for x in tree.states[node]),
+                        f"{node_values[node]:.10g}",
+                        f"{tree.rewards[node]:.10g}",
+                        int(tree.terminal[node]),
+                    ]
+                )
+        np.savez_compressed(
+            staging / "tree.npz",
+            states=tree.states,
+            parents=tree.parents,
+            rewards=tree.rewards,
+            terminal=tree.terminal,
+            values=node_values,
+            best_path_nodes=nodes,
+        )
+        if figures:
+            from rrtpi_mj.viz.plots import save_run_figures
+
+            save_run_figures(result, staging)
+        if out.exists():
+            trash = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+            os.replace(out, trash / out.name)
+            os.replace(staging, out)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return out

@@ -1,0 +1,139 @@
+"""ConstructRRST: tree invariants, D against the edges, terminal handling, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import small_world
+
+from rrtpi_mj.domains import Terminal
+from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
+from rrtpi_mj.particles import ParticlePdf
+from rrtpi_mj.rrst import Tree, construct_rrst
+
+
+def grow(world, samples=400, seed=0, **kwargs):
+    pdf = ParticlePdf.from_value(world.space, None, 5000, np.random.default_rng(seed))
+    return construct_rrst(world, pdf.sample, samples, np.random.default_rng(seed + 1), **kwargs)
+
+
+def check_invariants(world, tree: Tree, samples: int) -> None:
+    n = len(tree)
+    assert n == samples + 1, "samples counts nodes added; the root is extra"
+    assert tree.parents[0] == -1
+    idx = np.arange(1, n)
+    assert np.all(tree.parents[1:] >= 0) and np.all(tree.parents[1:] < idx), "parents precede children"
+    # No node hangs below a terminal node.
+    assert np.all(tree.terminal[tree.parents[1:]] == Terminal.NONE)
+    # Edge lengths never exceed the step (the PD servo does not overshoot its setpoint).
+    lengths = np.linalg.norm(tree.states[1:] - tree.states[tree.parents[1:]], axis=1)
+    assert lengths.max() <= world.step + 1e-9
+    assert lengths.min() >= world.min_move
+    assert np.all(world.space.contains(tree.states))
+    # Terminal codes agree with geometry: terminal nodes lie in their region, the others in none.
+    np.testing.assert_array_equal(world.classify(tree.states), tree.terminal)
+    # Rewards are those of the state reached.
+    expected = np.select(
+        [tree.terminal[1:] == Terminal.GOAL, tree.terminal[1:] == Terminal.HAZARD],
+        [world.goal_reward, world.puddle_reward],
+        world.step_reward,
+    )
+    np.testing.assert_array_equal(tree.rewards[1:], expected)
+
+
+@pytest.mark.parametrize("terminal_nearest", ["skip", "live"])
+@pytest.mark.parametrize("batch", [1, 16])
+def test_tree_invariants(controller, terminal_nearest, batch):
+    world = small_world(controller)
+    tree, stats = grow(world, 600, terminal_nearest=terminal_nearest, batch=batch)
+    check_invariants(world, tree, 600)
+    assert (tree.terminal == Terminal.HAZARD).sum() > 0, "the small world's tree should reach the puddle"
+    assert stats.samples_drawn >= 600
+    if terminal_nearest == "live":
+        assert stats.skipped_terminal == 0
+    else:
+        assert stats.skipped_terminal > 0
+
+
+def test_experience_matches_edges(controller):
+    world = small_world(controller)
+    tree, _ = grow(world, 300)
+    d = tree.experience()
+    assert len(d.states) == len(tree) - 1
+    for i in range(1, len(tree)):
+        np.testing.assert_array_equal(d.states[i - 1], tree.states[tree.parents[i]])
+        np.testing.assert_array_equal(d.next_states[i - 1], tree.states[i])
+        assert d.rewards[i - 1] == tree.rewards[i]
+        assert d.terminal[i - 1] == (tree.terminal[i] != Terminal.NONE)
+
+
+def test_path_follows_parents(controller):
+    world = small_world(controller)
+    tree, _ = grow(world, 200)
+    node = len(tree) - 1
+    path = tree.path(node)
+    assert path[0] == 0 and path[-1] == node
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        assert tree.parents[b] == a
+    assert tree.depths()[node] == len(path) - 1
+    with pytest.raises(IndexError):
+        tree.path(len(tree))
+
+
+def test_same_seed_same_tree(controller):
+    world = small_world(controller, noise_std=0.05) if controller == "pd" else small_world(controller)
+    a, _ = grow(world, 300, seed=3)
+    b, _ = grow(world, 300, seed=3)
+    c, _ = grow(world, 300, seed=4)
+    np.testing.assert_array_equal(a.states, b.states)
+    np.testing.assert_array_equal(a.parents, b.parents)
+    assert not np.array_equal(a.states, c.states)
+
+
+@pytest.mark.parametrize("terminal_nearest", ["skip", "live"])
+def test_batch_one_is_sequential(terminal_nearest):
+    """With batch=1 each node's parent is, by brute force, the nearest earlier candidate to it.
+
+    The kinematic child c lies on the segment from its parent p to the sample x, and p is the
+    nearest candidate node to x, so for any earlier candidate q: |q - c| >= |q - x| - |x - c|
+    >= |p - x| - |x - c| = |p - c|. The candidates are all nodes with "skip" and the live
+    nodes with "live".
+    """
+    world = small_world("kinematic")
+    tree, _ = grow(world, 400, terminal_nearest=terminal_nearest)
+    assert (tree.terminal != 0).any()
+    for i in range(1, len(tree)):
+        candidate = np.arange(i) if terminal_nearest == "skip" else np.flatnonzero(tree.terminal[:i] == 0)
+        d = np.linalg.norm(tree.states[candidate] - tree.states[i], axis=1)
+        assert np.linalg.norm(tree.states[tree.parents[i]] - tree.states[i]) <= d.min() + 1e-9
+
+
+def test_bad_arguments():
+    world = small_world("kinematic")
+    pdf = ParticlePdf.from_value(world.space, None, 100, np.random.default_rng(0))
+    rng = np.random.default_rng(0)
+    for bad in (0, -3, 2.5):
+        with pytest.raises(ConfigurationError, match="samples"):
+            construct_rrst(world, pdf.sample, bad, rng)
+    with pytest.raises(ConfigurationError, match="batch"):
+        construct_rrst(world, pdf.sample, 10, rng, batch=0)
+    with pytest.raises(ConfigurationError, match="terminal_nearest"):
+        construct_rrst(world, pdf.sample, 10, rng, terminal_nearest="nearest")
+
+
+def test_stall_raises_clear_error():
+    """A g concentrated where the nearest node is terminal cannot grow the tree with 'skip'."""
+    world = small_world("kinematic")
+    # Samples deep inside the puddle: the first extension enters it, and from then on the
+    # nearest node to every sample is that terminal node.
+    inside = np.array([[7.0, 2.0]])
+
+    def sampler(n, rng):
+        return np.repeat(inside, n, axis=0)
+
+    with pytest.raises(
+        RRSTStalledError, match=r"drew 2000 samples but added only \d of 50 nodes \(\d+ skipped because"
+    ):
+        construct_rrst(world, sampler, 50, np.random.default_rng(0), terminal_nearest="skip", max_draws=2000)
+    tree, _ = construct_rrst(world, sampler, 5, np.random.default_rng(0), terminal_nearest="live")
+    assert len(tree) == 6
