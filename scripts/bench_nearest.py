@@ -55,8 +55,10 @@ def main() -> None:
     base = rows[0]["us_per_node"]
     print(f"{'nodes':>9} {'levels':>6} {'us/node':>8} {'ratio':>6} {'brute us/query':>15}")
     for r in rows:
-        print(f"{r['nodes']:>9} {r['levels']:>6} {r['us_per_node']:>8.1f} {r['us_per_node'] / base:>6.2f} "
-              f"{r['brute_force_us_per_query']:>15.1f}")
+        print(
+            f"{r['nodes']:>9} {r['levels']:>6} {r['us_per_node']:>8.1f} {r['us_per_node'] / base:>6.2f} "
+            f"{r['brute_force_us_per_query']:>15.1f}"
+        )
     print(json.dumps({"batch": args.batch, "rows": rows}))
 
 

@@ -55,8 +55,8 @@ class PDController(LocalController):
         horizon = positive_int(horizon, "horizon")
         if not np.isfinite(noise_std) or noise_std < 0:
             raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
-        qpos_adr = np.asarray(qpos_adr, dtype=int)
-        if len(qpos_adr) != space.dim or model.nu != space.dim:
+        adr = np.asarray(qpos_adr, dtype=int)
+        if len(adr) != space.dim or model.nu != space.dim:
             raise ConfigurationError(
                 f"the PD controller needs one position actuator per planning coordinate: the "
                 f"model has {model.nu} actuators for {space.dim} coordinates"
@@ -69,7 +69,7 @@ class PDController(LocalController):
                 and model.actuator_gainprm[i, 0] > 0
                 and model.actuator_biasprm[i, 1] < 0
             )
-            if not is_servo or model.jnt_qposadr[joint] != qpos_adr[i]:
+            if not is_servo or model.jnt_qposadr[joint] != adr[i]:
                 raise ConfigurationError(
                     f"actuator {i} ({model.actuator(i).name!r}) must be a <position> servo with "
                     f"kp > 0 on the joint of planning coordinate {i}"
@@ -77,7 +77,7 @@ class PDController(LocalController):
         self.model = model
         self.space = space
         self.step = float(step)
-        self.qpos_adr = qpos_adr
+        self.qpos_adr = adr
         self.horizon = int(horizon)
         self.noise_std = float(noise_std)
 

@@ -134,7 +134,8 @@ class PuddleWorld(Domain):
             lo, hi = bounds
         except (TypeError, ValueError) as exc:
             raise ConfigurationError(f"bounds must be ((x_lo, y_lo), (x_hi, y_hi)), got {bounds!r}") from exc
-        lo, hi = Box(lo, hi).lo, Box(lo, hi).hi  # validates: finite, lo < hi
+        corners = Box(lo, hi)  # type: ignore[arg-type]  # validates the pairs: finite, lo < hi
+        lo, hi = corners.lo, corners.hi
         self.space = StateSpace(lo, hi)
         self.gamma = finite_float(gamma, "gamma")
         if not 0 < self.gamma < 1:

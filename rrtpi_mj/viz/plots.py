@@ -60,7 +60,7 @@ def plot_tree(
     # Edges that wrap around a periodic coordinate would cross the whole plot: drop them.
     short = np.all(np.abs(b - a) < 0.5 * (np.asarray(domain.space.high) - domain.space.low)[:2], axis=1)
     segments = np.stack([a[short], b[short]], axis=1)
-    lines = LineCollection(segments, linewidths=0.5, zorder=2)
+    lines = LineCollection(list(segments), linewidths=0.5, zorder=2)
     if node_values is None:
         lines.set_color(color)
     else:
@@ -71,7 +71,7 @@ def plot_tree(
         pts = tree.states[tree.terminal == code]
         if len(pts):
             ax.scatter(pts[:, 0], pts[:, 1], s=6, marker=marker, color=color, zorder=3, linewidths=0.6)
-    ax.scatter(*tree.states[0, :2], s=40, color="black", marker="*", zorder=4, label="start")
+    ax.scatter(tree.states[0, 0], tree.states[0, 1], s=40, color="black", marker="*", zorder=4, label="start")
     _limits(ax, domain)
     if node_values is not None:
         ax.figure.colorbar(lines, ax=ax, label="V at node", shrink=0.8)
@@ -107,7 +107,7 @@ def plot_path(ax: Axes, domain: Domain, path: np.ndarray, *, color: str = "#d627
     """Draw a path of states (K, d) over the first two coordinates."""
     path = np.asarray(path)
     ax.plot(path[:, 0], path[:, 1], color=color, linewidth=2.0, zorder=5, label=label)
-    ax.scatter(*path[-1, :2], color=color, s=30, zorder=6)
+    ax.scatter(path[-1, 0], path[-1, 1], color=color, s=30, zorder=6)
     _limits(ax, domain)
 
 
