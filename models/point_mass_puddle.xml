@@ -9,6 +9,7 @@
   <visual>
     <global offwidth="1280" offheight="960" azimuth="90" elevation="-75"/>
     <quality shadowsize="2048"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
     <map znear="0.01" zfar="50"/>
   </visual>
   <asset>
@@ -18,7 +19,7 @@
     <material name="mass" rgba="0.15 0.35 0.85 1"/>
   </asset>
   <worldbody>
-    <light name="sun" pos="50 50 150" dir="0 0 -1" directional="true" diffuse="0.8 0.8 0.8"/>
+    <light name="sun" pos="50 50 150" dir="0 0 -1" directional="true" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
     <camera name="top" pos="50 50 135" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <geom name="floor" type="plane" pos="50 50 0" size="50 50 0.1" material="grid"
           contype="0" conaffinity="0"/>

@@ -146,7 +146,7 @@ def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110) -> lis
     draw_regions(ax, domain)
     plot_tree(ax, domain, tree, color="#b8c4d6")
     plot_path(ax, domain, path, label=f"best path ({result.rule}): {length:.2f}")
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="lower right", fontsize=8)
     reached = "reaches" if result.reached_goal else "does not reach"
     ax.set_title(f"Best tree path, length {length:.2f}, {reached} the goal")
     written.append(out_dir / "best_path.png")
