@@ -248,6 +248,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RRTPIError as exc:
         print(f"rrtpi-mj: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print("rrtpi-mj: error: out of memory; use fewer --samples or --particles", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("rrtpi-mj: interrupted; nothing was written", file=sys.stderr)
         return 130

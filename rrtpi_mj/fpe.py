@@ -12,7 +12,14 @@ from sklearn.tree import DecisionTreeRegressor
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.validation import positive_int
 
-__all__ = ["Experience", "FPEResult", "ValueFunction", "default_regressor", "fitted_policy_evaluation"]
+__all__ = [
+    "Experience",
+    "FPEResult",
+    "ValueFunction",
+    "default_regressor",
+    "fitted_policy_evaluation",
+    "prepare_regressor",
+]
 
 
 class Experience(NamedTuple):
@@ -34,6 +41,36 @@ class Experience(NamedTuple):
 def default_regressor() -> DecisionTreeRegressor:
     """A regression tree like the paper's (MATLAB classregtree, minparent 30)."""
     return DecisionTreeRegressor(min_samples_split=30)
+
+
+def prepare_regressor(regressor: Any | None, random_state: int | None = None) -> Any:
+    """A clone of ``regressor`` (default: ``default_regressor()``) with its unset seeds set.
+
+    Every parameter named ``random_state`` or ``*__random_state`` (a step of a Pipeline, the
+    base of an ensemble) that is None becomes ``random_state``, so the fits are reproducible
+    and never draw from numpy's global RNG.
+
+    Raises:
+        ConfigurationError: if it is not a scikit-learn estimator with fit and predict.
+    """
+    base = default_regressor() if regressor is None else regressor
+    if not (hasattr(base, "fit") and hasattr(base, "predict")):
+        raise ConfigurationError(f"regressor must have fit and predict (scikit-learn API), got {base!r}")
+    try:
+        base = clone(base)
+    except TypeError as exc:
+        raise ConfigurationError(
+            f"regressor {base!r} cannot be cloned: give it get_params/set_params (subclass sklearn.base.BaseEstimator)"
+        ) from exc
+    if random_state is not None:
+        unset = {
+            key: random_state
+            for key, value in base.get_params(deep=True).items()
+            if (key == "random_state" or key.endswith("__random_state")) and value is None
+        }
+        if unset:
+            base.set_params(**unset)
+    return base
 
 
 class ValueFunction:
@@ -132,13 +169,7 @@ def fitted_policy_evaluation(
         patience = positive_int(patience, "patience")
     max_iterations = positive_int(max_iterations, "max FPE iterations")
 
-    base = default_regressor() if regressor is None else regressor
-    if not (hasattr(base, "fit") and hasattr(base, "predict")):
-        raise ConfigurationError(f"regressor must have fit and predict (scikit-learn API), got {base!r}")
-    base = clone(base)
-    params = base.get_params() if hasattr(base, "get_params") else {}
-    if random_state is not None and "random_state" in params and params["random_state"] is None:
-        base.set_params(random_state=random_state)
+    base = prepare_regressor(regressor, random_state)
 
     n = len(states)
     both = np.concatenate([states, next_states])  # one predict call for V(s) and V(s')

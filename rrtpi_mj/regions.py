@@ -44,8 +44,20 @@ def _positive(value: Any, what: str) -> float:
 
 
 def _as_points(points: Any) -> np.ndarray:
-    arr = np.asarray(points, dtype=float)
-    return arr.reshape(-1, 2) if arr.ndim == 1 else arr
+    """(N, 2) float points from (N, 2) or one (2,) point.
+
+    Raises:
+        ConfigurationError: on another shape.
+    """
+    try:
+        arr = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"points must be numbers, got {points!r}") from None
+    if arr.shape == (2,):
+        return arr.reshape(1, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ConfigurationError(f"points must have shape (N, 2) or (2,), got {arr.shape}")
+    return arr
 
 
 def _clip_interval(t0: np.ndarray, t1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

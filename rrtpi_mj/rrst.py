@@ -84,9 +84,11 @@ class RRSTStats(NamedTuple):
     Attributes:
         samples_drawn: samples drawn from g.
         skipped_terminal: samples dropped because their nearest node was terminal ("skip").
-        already_reached: samples dropped because a node already lies within the domain's
-            ``min_move`` of them (the particle set is discrete, so dense trees meet this often).
-        failed_extensions: extensions that did not move or diverged (not added).
+        already_reached: samples dropped because a node (live or terminal) already lies
+            within the domain's ``min_move`` of them, or because the same sample was drawn twice
+            in one round (the particle set is discrete, so dense trees meet this often).
+        failed_extensions: extensions not added because they did not move, diverged, or
+            ended within ``min_move`` of an existing node.
         seconds: wall time.
     """
 
@@ -140,12 +142,22 @@ def construct_rrst(
     batch = positive_int(batch, "batch")
     if terminal_nearest not in TERMINAL_NEAREST:
         raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
-    max_draws = 100 * samples + 10_000 if max_draws is None else int(max_draws)
+    max_draws = 100 * samples + 10_000 if max_draws is None else positive_int(max_draws, "max_draws")
     # pykdtree parallelises every query with OpenMP. For the one-to-few-point queries of this
     # loop that costs more than it gains, and on a loaded machine the threads' barrier waits
     # made a query take 1 ms instead of 7 us (measured): query on one thread.
     with threadpool_limits(limits=1, user_api="openmp"):
         return _grow(domain, sampler, samples, rng, terminal_nearest, batch, max_draws, progress)
+
+
+def _first_occurrences(points: np.ndarray) -> np.ndarray:
+    """(m,) bool: True at the first of each group of identical rows, in order."""
+    if len(points) < 2:
+        return np.ones(len(points), dtype=bool)
+    _, first = np.unique(points, axis=0, return_index=True)
+    keep = np.zeros(len(points), dtype=bool)
+    keep[first] = True
+    return keep
 
 
 def _grow(
@@ -169,10 +181,14 @@ def _grow(
     rewards = np.zeros(n_total)
     terminal = np.zeros(n_total, dtype=np.int8)
     states[0] = domain.start
+    # Every node is indexed (index id == node id), so a sample a terminal node already sits
+    # on counts as reached. With "live", a second index holds the live nodes only.
     index = GrowingKDTree(space.dim, period=space.period)
     index.add(states[:1])
-    # With "skip" every node is indexed (index id == node id); with "live" only live nodes.
-    index_node = np.zeros(n_total, dtype=np.int64)
+    live_index = None if skip else GrowingKDTree(space.dim, period=space.period)
+    live_node = np.zeros(0 if skip else n_total, dtype=np.int64)  # live index id -> node id
+    if live_index is not None:
+        live_index.add(states[:1])
 
     n = 1
     drawn = skipped = reached = failed = 0
@@ -181,46 +197,59 @@ def _grow(
     next_report = report_every
     while n < n_total:
         if drawn >= max_draws:
+            advice = (
+                "use terminal_nearest='live'"
+                if skip and skipped >= reached
+                else "g's particles are used up where it puts its mass: use more particles"
+            )
             raise RRSTStalledError(
                 f"ConstructRRST drew {drawn} samples but added only {n - 1} of {samples} nodes "
                 f"({skipped} skipped because their nearest node was terminal, {reached} already "
-                "reached by a node): g puts nearly all its mass where the tree cannot grow. Use "
-                "terminal_nearest='live' and more particles"
+                f"reached by a node): g puts nearly all its mass where the tree cannot grow; {advice}"
             )
         want = min(batch, n_total - n, max_draws - drawn)
         if len(pending) < want:
             pending = np.concatenate([pending, sampler(max(_SAMPLE_BLOCK, want), rng)])
         targets, pending = pending[:want], pending[want:]
         drawn += want
-        dist, hits = index.query(targets)
-        near = hits if skip else index_node[hits]
-        keep = dist > domain.min_move
+        dist, near = index.query(targets)
+        # A sample a node already sits on, or drawn twice in one round, adds nothing new.
+        keep = (dist >= domain.min_move) & _first_occurrences(targets)
         reached += int(want - keep.sum())
+        dead = keep & (terminal[near] != Terminal.NONE)
         if skip:
-            live = terminal[near] == Terminal.NONE
-            skipped += int((keep & ~live).sum())
-            keep &= live
+            skipped += int(dead.sum())
+            keep &= ~dead
+        elif dead.any():
+            assert live_index is not None
+            _, hits = live_index.query(targets[dead])
+            near = near.copy()
+            near[dead] = live_node[hits]
         if not keep.all():
             targets, near = targets[keep], near[keep]
             if len(near) == 0:
                 continue
         outcome = domain.extend(states[near], targets, rng)
+        reached_states = space.normalize(outcome.next_states)
         ok = np.asarray(outcome.valid, dtype=bool)
+        if ok.any():
+            # An extension that ends on an existing node (a live node re-extended toward a
+            # sample deep inside a terminal region, say) would add a copy of it.
+            ok[ok] = index.query(reached_states[ok])[0] >= domain.min_move
         failed += int(len(ok) - ok.sum())
         k = int(ok.sum())
         if k == 0:
             continue
         new = np.arange(n, n + k)
-        states[new] = space.normalize(outcome.next_states[ok])
+        states[new] = reached_states[ok]
         parents[new] = near[ok]
         rewards[new] = outcome.rewards[ok]
         terminal[new] = outcome.terminal[ok]
-        if skip:
-            index.add(states[new])
-        else:
+        index.add(states[new])
+        if live_index is not None:
             alive = new[terminal[new] == Terminal.NONE]
-            index_node[len(index) : len(index) + len(alive)] = alive
-            index.add(states[alive])
+            live_node[len(live_index) : len(live_index) + len(alive)] = alive
+            live_index.add(states[alive])
         n += k
         if progress is not None and n - 1 >= next_report:
             progress(n - 1, samples)

@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.domains.base import Domain, Terminal
+from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.fpe import ValueFunction, fitted_policy_evaluation
+from rrtpi_mj.fpe import ValueFunction, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.particles import ParticlePdf
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, construct_rrst
 from rrtpi_mj.validation import finite_float, positive_int
@@ -73,7 +73,7 @@ class IterationRecord:
         return asdict(self)
 
 
-def best_leaf(tree: Tree, values: np.ndarray, rule: str = "value", space: Any = None) -> int:
+def best_leaf(tree: Tree, values: np.ndarray, rule: str, space: StateSpace) -> int:
     """The index of the best node of ``tree`` under ``rule`` (see BEST_LEAF_RULES).
 
     Args:
@@ -123,27 +123,45 @@ class Result:
     rule: str = "value"
     config: dict[str, Any] = field(default_factory=dict)
 
-    def _check(self) -> None:
-        if not self.trees:
+    def _iteration(self, iteration: int) -> int:
+        """``iteration`` as a list index, checked (negative counts from the end)."""
+        n = len(self.trees)
+        if n == 0:
             raise ConfigurationError("this Result holds no iteration yet")
+        if isinstance(iteration, bool) or not isinstance(iteration, (int, np.integer)) or not -n <= iteration < n:
+            raise ConfigurationError(f"iteration must be an integer in [-{n}, {n - 1}], got {iteration!r}")
+        return int(iteration)
 
-    def value(self, states: np.ndarray) -> np.ndarray:
-        """(n,) the final V at (n, d) states."""
-        self._check()
-        return self.values[-1](states)
+    def value(self, states: np.ndarray, iteration: int = -1) -> np.ndarray:
+        """(n,) V at (n, d) finite states, after the given iteration (default the last).
+
+        Raises:
+            ConfigurationError: on states of the wrong shape or not finite.
+        """
+        values = self.values[self._iteration(iteration)]
+        dim = self.domain.space.dim
+        try:
+            arr = np.asarray(states, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigurationError(f"states must be an (n, {dim}) array of numbers") from None
+        if arr.ndim == 1 and arr.shape == (dim,):
+            arr = arr[None]
+        if arr.ndim != 2 or arr.shape[1] != dim:
+            raise ConfigurationError(f"states must have shape (n, {dim}), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ConfigurationError("states must be finite (no NaN or infinity)")
+        return values(arr)
 
     def best_node(self, rule: str | None = None, iteration: int = -1) -> int:
         """The index of the best node of one iteration's tree (default the last)."""
-        self._check()
-        tree = self.trees[iteration]
-        values = self.values[iteration](tree.states)
-        return best_leaf(tree, values, rule or self.rule, self.domain.space)
+        i = self._iteration(iteration)
+        tree = self.trees[i]
+        return best_leaf(tree, self.values[i](tree.states), rule or self.rule, self.domain.space)
 
     def best_path(self, rule: str | None = None, iteration: int = -1) -> np.ndarray:
         """(K, d) the tree path from the root (the start) to the best node: the paper's trajectory."""
-        tree = self.trees[iteration] if self.trees else None
         node = self.best_node(rule, iteration)
-        assert tree is not None
+        tree = self.trees[self._iteration(iteration)]
         return tree.states[tree.path(node)]
 
     def path_length(self, rule: str | None = None, iteration: int = -1) -> float:
@@ -227,8 +245,11 @@ class RRTPI:
             raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
         if best not in BEST_LEAF_RULES:
             raise ConfigurationError(f"best must be one of {BEST_LEAF_RULES}, got {best!r}")
-        if regressor is not None and not (hasattr(regressor, "fit") and hasattr(regressor, "predict")):
-            raise ConfigurationError(f"regressor must have fit and predict (scikit-learn API), got {regressor!r}")
+        if regressor is not None:
+            prepare_regressor(regressor)  # refuse a non-estimator now, not after the first tree
+        for name, flag in (("mask_terminal", mask_terminal), ("warm_start", warm_start)):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise ConfigurationError(f"{name} must be True or False, got {flag!r}")
         self.domain = domain
         self.samples = int(samples)
         self.seed = int(seed)

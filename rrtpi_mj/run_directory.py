@@ -19,18 +19,31 @@ __all__ = ["check_output_dir", "run_summary", "write_run"]
 
 
 def check_output_dir(out_dir: str | Path, *, force: bool = False) -> Path:
-    """Refuse an output path that is a file, or a non-empty directory unless ``force``.
+    """The absolute output path, refused if it cannot or should not be written.
+
+    Refused: a path that is a file; the current directory or one above it; a non-empty
+    directory unless ``force``; and, even with ``force``, a non-empty directory that holds no
+    ``metrics.json`` (it is not an earlier run, and replacing it would delete someone's files).
 
     Raises:
         OutputDirectoryError: with what to do instead.
     """
-    out = Path(out_dir)
+    out = Path(out_dir).expanduser().resolve()
+    cwd = Path.cwd().resolve()
+    if out == cwd or out in cwd.parents or out == Path.home().resolve():
+        raise OutputDirectoryError(f"refusing to write the run into {out} itself; choose a new directory with --out")
     if out.exists() and not out.is_dir():
         raise OutputDirectoryError(f"output path {out} exists and is not a directory; choose another --out")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise OutputDirectoryError(
-            f"output directory {out} exists and is not empty; pass --force to replace it, or choose another --out"
-        )
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise OutputDirectoryError(
+                f"output directory {out} exists and is not empty; pass --force to replace it, or choose another --out"
+            )
+        if not (out / "metrics.json").is_file():
+            raise OutputDirectoryError(
+                f"output directory {out} is not empty and holds no metrics.json, so it is not an earlier run; "
+                "--force replaces only run directories: choose another --out"
+            )
     return out
 
 
@@ -107,6 +120,7 @@ def write_run(
     out = check_output_dir(out_dir, force=force)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    trash: Path | None = None
     try:
         metrics = {**(extra or {}), **run_summary(result)}
         with open(staging / "metrics.json", "w") as fh:
@@ -146,11 +160,13 @@ def write_run(
         if out.exists():
             trash = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
             os.replace(out, trash / out.name)
-            os.replace(staging, out)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(staging, out)
+        os.replace(staging, out)
     except BaseException:
+        if trash is not None and (trash / out.name).exists() and not out.exists():
+            os.replace(trash / out.name, out)  # put the earlier run back
         shutil.rmtree(staging, ignore_errors=True)
         raise
+    finally:
+        if trash is not None:
+            shutil.rmtree(trash, ignore_errors=True)
     return out

@@ -50,14 +50,27 @@ def test_run_puddle_writes_everything(tmp_path, controller, capsys):
 
 def test_existing_output_needs_force(tmp_path, capsys):
     out = tmp_path / "run"
-    out.mkdir()
-    (out / "keep.txt").write_text("mine")
-    assert cli.main(["run", "puddle", "--controller", "kinematic", "--out", str(out), *TINY]) == 2
-    err = capsys.readouterr().err
-    assert "exists and is not empty; pass --force" in err
-    assert (out / "keep.txt").read_text() == "mine"
-    assert cli.main(["run", "puddle", "--controller", "kinematic", "--out", str(out), "--force", *TINY]) == 0
-    assert not (out / "keep.txt").exists() and (out / "metrics.json").exists()
+    base = ["run", "puddle", "--controller", "kinematic", "--out", str(out), *TINY]
+    assert cli.main(base) == 0
+    first = (out / "metrics.json").read_text()
+    assert cli.main(base) == 2
+    assert "exists and is not empty; pass --force" in capsys.readouterr().err
+    assert cli.main([*base, "--seed", "5", "--force"]) == 0
+    assert (out / "metrics.json").read_text() != first, "--force replaces an earlier run"
+
+
+def test_force_never_replaces_a_directory_that_is_not_a_run(tmp_path, capsys, monkeypatch):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "keep.txt").write_text("mine")
+    assert cli.main(["run", "puddle", "--controller", "kinematic", "--out", str(mine), "--force", *TINY]) == 2
+    assert "holds no metrics.json, so it is not an earlier run" in capsys.readouterr().err
+    assert (mine / "keep.txt").read_text() == "mine"
+    monkeypatch.chdir(mine)
+    for where in (".", ".."):
+        assert cli.main(["run", "puddle", "--controller", "kinematic", "--out", where, "--force", *TINY]) == 2
+        assert "refusing to write the run into" in capsys.readouterr().err
+    assert sorted(p.name for p in mine.iterdir()) == ["keep.txt"]
 
 
 def test_failed_write_leaves_nothing(tmp_path, monkeypatch):

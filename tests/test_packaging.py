@@ -40,3 +40,18 @@ def test_wheel_contains_models(tmp_path):
     assert "rrtpi_mj/models/point_mass_puddle.xml" in names
     assert "rrtpi_mj/py.typed" in names
     assert not any(n.startswith("tests/") for n in names)
+
+
+def test_algorithm_modules_never_load_mujoco():
+    """The wall: nearest, particles, fpe, rrst and rrtpi import neither MuJoCo nor the viz layer."""
+    code = (
+        "import sys\n"
+        "import rrtpi_mj.nearest, rrtpi_mj.particles, rrtpi_mj.fpe, rrtpi_mj.rrst, rrtpi_mj.rrtpi\n"
+        "from rrtpi_mj import RRTPI\n"
+        "bad = [m for m in ('mujoco', 'matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli', 'rrtpi_mj.domains.puddle')"
+        " if m in sys.modules]\n"
+        "print(bad)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"

@@ -7,6 +7,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rrtpi_mj.assets import model_path, models_dir
 from rrtpi_mj.controllers import KinematicController, PDController, steer
@@ -186,3 +188,48 @@ def test_bad_regions_fail_clearly():
 def test_unknown_preset():
     with pytest.raises(ConfigurationError, match="unknown preset 'papr'; choose one of paper, classic"):
         PuddleWorld.preset("papr")
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    x=st.floats(88.0, 92.0),
+    y=st.floats(88.0, 92.0),
+    angle=st.floats(0.0, 2 * math.pi),
+    tiny=st.sampled_from([0.0, 1e-14, -1e-14, 1e-9]),
+)
+def test_terminal_code_agrees_with_geometry(x, y, angle, tiny):
+    """Grazing steps at the goal's corner: the code of every extension matches where it ends."""
+    world = PuddleWorld.preset("paper", controller="kinematic")
+    start = np.array([[x, y + tiny]])
+    if world.classify(start)[0] != Terminal.NONE:
+        return
+    target = start + [[math.cos(angle), math.sin(angle)]]
+    out = world.extend(start, target, np.random.default_rng(0))
+    np.testing.assert_array_equal(world.classify(out.next_states), out.terminal)
+
+
+def test_graze_of_a_corner_is_not_an_entry():
+    world = PuddleWorld.preset("paper", controller="kinematic")
+    out = world.extend(np.array([[89.5, 90.5 + 1e-14]]), np.array([[90.5, 89.5 + 1e-14]]), np.random.default_rng(0))
+    assert world.classify(out.next_states)[0] == out.terminal[0]
+
+
+def test_option_the_controller_would_ignore_is_refused():
+    with pytest.raises(ConfigurationError, match="horizon needs controller='pd'"):
+        PuddleWorld.preset("paper", controller="kinematic", horizon=10)
+    ctrl = KinematicController(PuddleWorld.preset("paper").space, 0.5)
+    world = PuddleWorld.preset("paper", controller=ctrl)
+    assert world.step == 0.5 and world.min_move == pytest.approx(5e-4)
+    with pytest.raises(ConfigurationError, match="noise_std is set by the LocalController"):
+        PuddleWorld.preset("paper", controller=ctrl, noise_std=0.1)
+    with pytest.raises(ConfigurationError, match=r"unknown PuddleWorld option\(s\) \['sped'\]"):
+        PuddleWorld.preset("paper", sped=2)
+
+
+def test_puddles_from_a_generator_are_kept():
+    world = PuddleWorld(start=(10, 10), puddles=(Box((50, 30), (70, 60)) for _ in range(1)))
+    assert len(world.puddles) == 1
+    with pytest.raises(ConfigurationError, match="inside a puddle"):
+        PuddleWorld(start=(60, 40), puddles=(Box((50, 30), (70, 60)) for _ in range(1)))
+    with pytest.raises(ConfigurationError, match="puddles must be a list"):
+        PuddleWorld(start=(10, 10), puddles=None)

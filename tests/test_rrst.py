@@ -55,6 +55,34 @@ def test_tree_invariants(controller, terminal_nearest, batch):
         assert stats.skipped_terminal > 0
 
 
+@pytest.mark.parametrize("terminal_nearest", ["skip", "live"])
+@pytest.mark.parametrize("batch", [1, 64])
+def test_no_duplicate_nodes(controller, terminal_nearest, batch):
+    """A particle drawn again, or twice in one round, never adds a copy of a node."""
+    world = small_world(controller)
+    pdf = ParticlePdf.from_value(world.space, None, 1500, np.random.default_rng(0))  # few particles
+    tree, stats = construct_rrst(
+        world, pdf.sample, 800, np.random.default_rng(1), terminal_nearest=terminal_nearest, batch=batch
+    )
+    assert len(np.unique(tree.states, axis=0)) == len(tree)
+    assert stats.already_reached > 0
+
+
+def test_sample_on_a_terminal_node_is_reached_not_copied():
+    world = small_world("kinematic")
+    target = np.array([[6.3, 2.0]])  # inside the puddle, one short step from the start
+
+    def sampler(n, rng):
+        return np.repeat(target, n, axis=0)
+
+    world_near = small_world("kinematic", start=(5.6, 2.0))
+    tree, stats = construct_rrst(world_near, sampler, 1, np.random.default_rng(0))
+    assert tree.terminal[1] == 2 and stats.already_reached == 0
+    with pytest.raises(RRSTStalledError, match="1 of 2 nodes .* already reached by a node.*more particles"):
+        construct_rrst(world_near, sampler, 2, np.random.default_rng(0), max_draws=100)
+    del world
+
+
 def test_experience_matches_edges(controller):
     world = small_world(controller)
     tree, _ = grow(world, 300)

@@ -160,3 +160,46 @@ def test_bad_iterations_and_domain():
 
 def test_rules_listed():
     assert BEST_LEAF_RULES == ("value", "goal-value", "goal-shortest")
+
+
+def test_pipeline_regressor_is_seeded_deep():
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+    from sklearn.tree import ExtraTreeRegressor
+
+    def run():
+        reg = make_pipeline(StandardScaler(), ExtraTreeRegressor(min_samples_split=10))
+        return RRTPI(small_world("kinematic"), samples=200, seed=2, particles=500, regressor=reg).run(1)
+
+    grid = np.random.default_rng(0).uniform(0, 20, size=(50, 2))
+    np.testing.assert_array_equal(run().value(grid), run().value(grid))
+
+
+def test_non_estimator_regressor_is_refused_up_front():
+    class Duck:
+        def fit(self, X, y):
+            return self
+
+        def predict(self, X):
+            return np.zeros(len(X))
+
+    with pytest.raises(ConfigurationError, match="cannot be cloned"):
+        RRTPI(small_world("kinematic"), regressor=Duck())
+
+
+def test_result_queries_are_checked():
+    result = RRTPI(small_world("kinematic"), samples=50, particles=200).run(iterations=2)
+    with pytest.raises(ConfigurationError, match=r"shape \(n, 2\)"):
+        result.value(np.zeros((2, 3)))
+    with pytest.raises(ConfigurationError, match="finite"):
+        result.value([[np.nan, 1.0]])
+    assert result.value([5.0, 5.0]).shape == (1,)
+    with pytest.raises(ConfigurationError, match=r"iteration must be an integer in \[-2, 1\]"):
+        result.best_path(iteration=5)
+    np.testing.assert_array_equal(result.best_path(iteration=-2), result.best_path(iteration=0))
+
+
+@pytest.mark.parametrize("name", ["mask_terminal", "warm_start"])
+def test_flags_must_be_bools(name):
+    with pytest.raises(ConfigurationError, match=f"{name} must be True or False"):
+        RRTPI(small_world("kinematic"), **{name: "no"})

@@ -89,7 +89,8 @@ class PDController(LocalController):
         self._template = np.empty(self._nstate)
         mujoco.mj_getState(model, data, self._template, spec)
         self._data = data
-        self._datas = [mujoco.MjData(model) for _ in range(max(1, os.cpu_count() or 1))]
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        self._datas = [mujoco.MjData(model) for _ in range(max(1, cores or 1))]
         self._low = np.where(space.wrap, -np.inf, space.low)
         self._high = np.where(space.wrap, np.inf, space.high)
 

@@ -211,6 +211,9 @@ def first_region_entry(path: np.ndarray, regions: Sequence[Region], codes: Seque
             continue
         chord_mid = 0.5 * (np.where(hit, t0, 0.0) + np.where(hit, t1, 0.0))
         stop = np.where(region.contains(p1), 1.0, chord_mid)
+        # The stop point must be strictly inside: a chord so short that its middle rounds
+        # onto the boundary only grazes the region, and does not enter it.
+        hit &= region.contains(p0 + stop[:, None] * (p1 - p0))
         best_t0 = np.where(hit, t0, best_t0)
         best_t = np.where(hit, stop, best_t)
         best_code = np.where(hit, np.int8(code), best_code)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -100,13 +101,14 @@ class PuddleWorld(Domain):
         puddles: terminal hazard regions (Box, Capsule, Disc), inside ``bounds``.
         goal: the terminal goal region, inside ``bounds``.
         controller: "pd" (MuJoCo physics, a PD servo), "kinematic" (the paper code's
-            straight step, no physics), or a LocalController instance.
-        step: the local controller's largest move per extension.
-        gamma: the discount factor, in (0, 1).
+            straight step, no physics), or a LocalController instance (which brings its own
+            step, noise and horizon).
+        step: the local controller's largest move per extension (default 1).
+        gamma: the discount factor, in [0, 1).
         bounds: ((x_lo, y_lo), (x_hi, y_hi)) of the state space.
         step_reward, goal_reward, puddle_reward: the rewards.
-        noise_std: Gaussian setpoint noise of the pd controller, paper units.
-        horizon: physics steps per pd extension.
+        noise_std: Gaussian setpoint noise of the pd controller, paper units (default 0).
+        horizon: physics steps per pd extension (default 30).
 
     Raises:
         ConfigurationError: on any invalid argument, with what to change.
@@ -121,14 +123,14 @@ class PuddleWorld(Domain):
         goal: Region | None = None,
         *,
         controller: str | LocalController = "pd",
-        step: float = 1.0,
+        step: float | None = None,
         gamma: float = 0.9,
         bounds: Sequence[Sequence[float]] = ((0.0, 0.0), (100.0, 100.0)),
         step_reward: float = -1.0,
         goal_reward: float = 100.0,
         puddle_reward: float = -30.0,
-        noise_std: float = 0.0,
-        horizon: int = 30,
+        noise_std: float | None = None,
+        horizon: int | None = None,
     ) -> None:
         try:
             lo, hi = bounds
@@ -138,23 +140,20 @@ class PuddleWorld(Domain):
         lo, hi = corners.lo, corners.hi
         self.space = StateSpace(lo, hi)
         self.gamma = finite_float(gamma, "gamma")
-        if not 0 < self.gamma < 1:
-            raise ConfigurationError(f"gamma must lie in (0, 1), got {gamma!r}")
-        self.step = finite_float(step, "step")
-        if self.step <= 0:
-            raise ConfigurationError(f"step must be positive, got {step!r}")
-        self.min_move = MIN_MOVE * self.step
+        if not 0 <= self.gamma < 1:
+            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
         self.step_reward = finite_float(step_reward, "step_reward")
         self.goal_reward = finite_float(goal_reward, "goal_reward")
         self.puddle_reward = finite_float(puddle_reward, "puddle_reward")
-        self.noise_std = finite_float(noise_std, "noise_std")
-        if self.noise_std < 0:
-            raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
 
         if goal is None:
             goal = Box((90.0, 90.0), (100.0, 100.0))
         if isinstance(puddles, Region):
-            puddles = [puddles]
+            puddles = (puddles,)
+        try:
+            puddles = tuple(puddles)
+        except TypeError:
+            raise ConfigurationError(f"puddles must be a list of Box, Capsule or Disc, got {puddles!r}") from None
         for region, what in [(goal, "goal"), *((p, f"puddle {i}") for i, p in enumerate(puddles))]:
             if not isinstance(region, Region):
                 raise ConfigurationError(f"{what} must be a Box, Capsule or Disc, got {region!r}")
@@ -182,24 +181,39 @@ class PuddleWorld(Domain):
         self.start = start_arr
 
         self.model = self._build_model()
+        self.controller, self.controller_name = self._make_controller(controller, step, noise_std, horizon)
+        self.step = self.controller.step
+        self.min_move = MIN_MOVE * self.step
+
+    def _make_controller(
+        self, controller: Any, step: float | None, noise_std: float | None, horizon: int | None
+    ) -> tuple[LocalController, str]:
+        """The local controller, refusing options that the chosen one would ignore."""
         if isinstance(controller, LocalController):
-            self.controller = controller
-            self.controller_name = type(controller).__name__
-        elif controller == "kinematic":
-            if self.noise_std > 0:
-                raise ConfigurationError("noise_std needs controller='pd'; the kinematic controller is deterministic")
-            self.controller = KinematicController(self.space, self.step)
-            self.controller_name = "kinematic"
-        elif controller == "pd":
-            qpos_adr = [self.model.joint(name).qposadr[0] for name in ("root_x", "root_y")]
-            self.controller = PDController(
-                self.model, self.space, self.step, qpos_adr, horizon=horizon, noise_std=self.noise_std
-            )
-            self.controller_name = "pd"
-        else:
+            for name, value in (("step", step), ("noise_std", noise_std), ("horizon", horizon)):
+                if value is not None:
+                    raise ConfigurationError(
+                        f"{name} is set by the LocalController instance you passed; set it there, not here"
+                    )
+            return controller, type(controller).__name__
+        if controller not in CONTROLLERS:
             raise ConfigurationError(
                 f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)} or pass a LocalController"
             )
+        step = 1.0 if step is None else finite_float(step, "step")
+        if step <= 0:
+            raise ConfigurationError(f"step must be positive, got {step!r}")
+        if controller == "kinematic":
+            if noise_std:
+                raise ConfigurationError("noise_std needs controller='pd'; the kinematic controller is deterministic")
+            if horizon is not None:
+                raise ConfigurationError("horizon needs controller='pd'; the kinematic controller has no physics")
+            return KinematicController(self.space, step), "kinematic"
+        qpos_adr = [self.model.joint(name).qposadr[0] for name in ("root_x", "root_y")]
+        noise = 0.0 if noise_std is None else finite_float(noise_std, "noise_std")
+        return PDController(
+            self.model, self.space, step, qpos_adr, horizon=30 if horizon is None else horizon, noise_std=noise
+        ), "pd"
 
     @classmethod
     def preset(cls, name: str, **overrides: Any) -> PuddleWorld:
@@ -210,6 +224,10 @@ class PuddleWorld(Domain):
         """
         if name not in PRESETS:
             raise ConfigurationError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+        known = set(inspect.signature(cls.__init__).parameters) - {"self"}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ConfigurationError(f"unknown PuddleWorld option(s) {unknown}; the options are {sorted(known)}")
         return cls(**{**PRESETS[name], **overrides})
 
     # -- the generative model ---------------------------------------------------------------
