@@ -11,7 +11,7 @@ import numpy as np
 
 from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.fpe import ValueFunction, fitted_policy_evaluation, prepare_regressor
+from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.particles import ParticlePdf
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, construct_rrst
 from rrtpi_mj.validation import finite_float, positive_int
@@ -271,9 +271,7 @@ class RRTPI:
             "samples": self.samples,
             "seed": self.seed,
             "particles": self.particles,
-            "regressor": repr(self.regressor)
-            if self.regressor is not None
-            else "DecisionTreeRegressor(min_samples_split=30)",
+            "regressor": repr(default_regressor() if self.regressor is None else self.regressor),
             "gamma": self.gamma,
             "tolerance": self.tolerance,
             "max_fpe_iterations": self.max_fpe_iterations,
