@@ -332,13 +332,11 @@ class RRTPI:
             value = fpe.value
             if callback is not None:
                 callback(Progress(it, iterations, "fpe", fpe.iterations, self.max_fpe_iterations))
-            node_values = value(tree.states)
-            node = best_leaf(tree, node_values, self.best, self.domain.space)
-            path = tree.states[tree.path(node)]
-            now = time.perf_counter()
             result.trees.append(tree)
             result.values.append(value)
             result.stats.append(stats)
+            length, reached = result.path_length(), result.reached_goal
+            now = time.perf_counter()
             result.history.append(
                 IterationRecord(
                     iteration=it,
@@ -353,8 +351,8 @@ class RRTPI:
                     rrst_seconds=stats.seconds,
                     fpe_seconds=now - fpe_started,
                     seconds=now - started,
-                    best_path_length=self.domain.space.path_length(path),
-                    reached_goal=bool(self.domain.classify(path[-1:])[0] == Terminal.GOAL),
+                    best_path_length=length,
+                    reached_goal=reached,
                 )
             )
         return result

@@ -164,7 +164,7 @@ class PuddleWorld(Domain):
                     "shrink it, or widen bounds"
                 )
         self.goal: Region = goal
-        self.puddles: tuple[Region, ...] = tuple(puddles)
+        self.puddles: tuple[Region, ...] = puddles
 
         try:
             start_arr = np.asarray(start, dtype=float)
