@@ -1,4 +1,4 @@
-"""The ``rrtpi-mj`` command line: ``rrtpi-mj run puddle [...]``."""
+"""The ``rrtpi-mj`` command line: ``rrtpi-mj run ROBOT [...]`` for every registered robot."""
 
 from __future__ import annotations
 
@@ -44,7 +44,17 @@ def _non_negative_float(text: str) -> float:
     return value
 
 
-def _add_algorithm_options(parser: argparse.ArgumentParser) -> None:
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -> None:
     from rrtpi_mj.rrst import TERMINAL_NEAREST
     from rrtpi_mj.rrtpi import BEST_LEAF_RULES
 
@@ -68,10 +78,10 @@ def _add_algorithm_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--best",
         choices=BEST_LEAF_RULES,
-        default="value",
+        default=default_best,
         help="which tree node is 'best': the highest-V node (the paper's), the goal "
         "node whose parent has the highest V, or the goal node with the "
-        "shortest tree path (default value)",
+        f"shortest tree path (default {default_best})",
     )
     group.add_argument(
         "--terminal-nearest",
@@ -108,9 +118,49 @@ def _add_algorithm_options(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_robot_parser(robots: Any, name: str) -> None:
+    from rrtpi_mj.domains import robot_class
+
+    cls = robot_class(name)
+    parser = robots.add_parser(
+        name,
+        help=cls.summary,
+        description=f"RRTPI on {cls.summary}. Writes metrics.json, best_path.csv, tree.npz and PNG "
+        "figures into the output directory.",
+    )
+    world = parser.add_argument_group("robot")
+    world.add_argument(
+        "--preset",
+        choices=list(cls.PRESETS),
+        default=cls.DEFAULT_PRESET,
+        help="; ".join(f"{k}: {v}" for k, v in cls.PRESET_HELP.items()) + f" (default {cls.DEFAULT_PRESET})",
+    )
+    world.add_argument(
+        "--controller",
+        choices=list(cls.CONTROLLERS),
+        default=cls.CONTROLLERS[0],
+        help="local controller: "
+        + "; ".join(f"{k}: {v}" for k, v in cls.CONTROLLER_HELP.items())
+        + f" (default {cls.CONTROLLERS[0]})",
+    )
+    world.add_argument(
+        "--noise-std",
+        type=_non_negative_float,
+        default=0.0,
+        help="Gaussian noise on the servo setpoint per extension, state units (physics controllers only; default 0)",
+    )
+    world.add_argument(
+        "--step", type=_positive_float, default=None, help="extension step length (default: the controller's)"
+    )
+    world.add_argument(
+        "--horizon", type=_positive_int, default=None, help="physics steps per extension (default: the robot's)"
+    )
+    _add_algorithm_options(parser, cls.DEFAULT_BEST)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``rrtpi-mj``."""
-    from rrtpi_mj.domains.puddle import CONTROLLERS, PRESETS
+    from rrtpi_mj.domains import ROBOTS
 
     parser = argparse.ArgumentParser(
         prog="rrtpi-mj",
@@ -123,35 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run RRTPI on a robot model.",
     )
     robots = run.add_subparsers(dest="robot", metavar="ROBOT", required=True)
-    puddle = robots.add_parser(
-        "puddle",
-        help="a MuJoCo point mass in the 2-D puddle world",
-        description="RRTPI on the puddle world (state space (0,100)^2). Writes metrics.json, "
-        "best_path.csv, tree.npz and tree/value/best_path PNGs into the output directory.",
-    )
-    world = puddle.add_argument_group("world")
-    world.add_argument(
-        "--preset",
-        choices=sorted(PRESETS),
-        default="paper",
-        help="paper: one box puddle, start (10,10), goal x,y > 90 (default); "
-        "classic: the RLPy/Sutton capsule puddles scaled to (0,100)",
-    )
-    world.add_argument(
-        "--controller",
-        choices=CONTROLLERS,
-        default="pd",
-        help="local controller: pd (MuJoCo point mass, PD servo; default) or "
-        "kinematic (the paper code's straight step, no physics)",
-    )
-    world.add_argument(
-        "--noise-std",
-        type=_non_negative_float,
-        default=0.0,
-        help="pd only: Gaussian setpoint noise per extension, paper units (default 0)",
-    )
-    world.add_argument("--step", type=float, default=1.0, help="extension step length (default 1)")
-    _add_algorithm_options(puddle)
+    for name in ROBOTS:
+        _add_robot_parser(robots, name)
     return parser
 
 
@@ -185,17 +208,21 @@ class _ProgressBar:
         self.bar.close()
 
 
-def _run_puddle(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    from rrtpi_mj.domains.puddle import PuddleWorld
+def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from rrtpi_mj.domains import robot_class
     from rrtpi_mj.rrtpi import RRTPI
     from rrtpi_mj.run_directory import check_output_dir, write_run
 
-    out = args.out or Path("runs") / f"puddle-{args.preset}-{args.controller}-seed{args.seed}"
+    name = args.robot
+    out = args.out or Path("runs") / f"{name}-{args.preset}-{args.controller}-seed{args.seed}"
     check_output_dir(out, force=args.force)
-    overrides: dict[str, Any] = {"controller": args.controller, "step": args.step}
+    overrides: dict[str, Any] = {"controller": args.controller}
+    for option in ("step", "horizon"):
+        if getattr(args, option) is not None:
+            overrides[option] = getattr(args, option)
     if args.noise_std:
         overrides["noise_std"] = args.noise_std
-    world = PuddleWorld.preset(args.preset, **overrides)
+    world = robot_class(name).preset(args.preset, **overrides)
     rrtpi = RRTPI(
         world,
         samples=args.samples,
@@ -214,11 +241,11 @@ def _run_puddle(args: argparse.Namespace, argv: Sequence[str]) -> int:
     finally:
         bar.close()
     wall = time.perf_counter() - started
-    extra = {"robot": "puddle", "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
+    extra = {"robot": name, "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
     write_run(result, out, force=args.force, figures=not args.no_figures, extra=extra)
 
     print(
-        f"puddle/{args.preset}, {args.controller} controller, {args.iterations} x {args.samples} samples, "
+        f"{name}/{args.preset}, {args.controller} controller, {args.iterations} x {args.samples} samples, "
         f"seed {args.seed}"
     )
     print(
@@ -243,8 +270,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        if args.command == "run" and args.robot == "puddle":
-            return _run_puddle(args, argv)
+        if args.command == "run":
+            return _run_robot(args, argv)
     except RRTPIError as exc:
         print(f"rrtpi-mj: error: {exc}", file=sys.stderr)
         return 2

@@ -131,14 +131,18 @@ def write_run(
         node_values = result.values[-1](tree.states)
         nodes = tree.path(result.best_node())
         names = list(result.domain.state_names or [f"s{i}" for i in range(tree.states.shape[1])])
+        workspace_names = list(getattr(result.domain, "workspace_names", ()))
+        workspace = getattr(result.domain, "workspace", None)
+        points = workspace(tree.states[nodes]) if workspace_names and workspace else np.zeros((len(nodes), 0))
         with open(staging / "best_path.csv", "w", newline="") as fh:
             writer = csv.writer(fh)
-            writer.writerow(["node", *names, "value", "reward", "terminal"])
-            for node in nodes:
+            writer.writerow(["node", *names, *workspace_names, "value", "reward", "terminal"])
+            for node, point in zip(nodes, points, strict=True):
                 writer.writerow(
                     [
                         int(node),
                         *(f"{x:.10g}" for x in tree.states[node]),
+                        *(f"{x:.10g}" for x in point),
                         f"{node_values[node]:.10g}",
                         f"{tree.rewards[node]:.10g}",
                         int(tree.terminal[node]),

@@ -164,3 +164,38 @@ def test_script_and_console_entry_in_subprocess(tmp_path):
         [sys.executable, "-m", "rrtpi_mj", "run", "puddle", "--help"], capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 0 and "--controller" in proc.stdout
+
+
+@pytest.mark.parametrize("controller", ["pd", "mink"])
+def test_run_reacher_writes_everything(tmp_path, controller, capsys):
+    out = tmp_path / "arm"
+    argv = ["run", "reacher", "--controller", controller, "--out", str(out), "--samples", "150", "--iterations", "2"]
+    assert cli.main([*argv, "--particles", "1000", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert f"reacher/easy, {controller} controller" in printed and "best tree path (goal-value)" in printed
+    for name in ("tree.png", "value.png", "best_path.png", "workspace.png"):
+        assert (out / name).read_bytes()[:8] == PNG, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["robot"] == "reacher" and metrics["best_rule"] == "goal-value"
+    assert metrics["config"]["domain"]["controller"] == controller
+    assert metrics["config"]["domain"]["wrap"] == [True, False]
+    with open(out / "best_path.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0])[:5] == ["node", "shoulder", "wrist", "finger_x", "finger_y"]
+    q = np.array([[float(r["shoulder"]), float(r["wrist"])] for r in rows])
+    tip = np.array([[float(r["finger_x"]), float(r["finger_y"])] for r in rows])
+    np.testing.assert_allclose(q[0], [0.0, 0.5])
+    # The fingertip columns are the forward kinematics of the joint columns (0.12 m links).
+    fk = 0.12 * np.column_stack([np.cos(q[:, 0]) + np.cos(q.sum(1)), np.sin(q[:, 0]) + np.sin(q.sum(1))])
+    np.testing.assert_allclose(tip, fk, atol=1e-8)
+    if metrics["reached_goal"]:
+        assert np.hypot(*(tip[-1] - [-0.15, 0.10])) < 0.05
+
+
+def test_reacher_options_are_checked(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["run", "reacher", "--controller", "kinematic"])
+    assert "invalid choice: 'kinematic'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["run", "reacher", "--step", "0"])
+    assert "expected a finite number > 0" in capsys.readouterr().err

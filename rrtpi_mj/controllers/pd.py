@@ -99,7 +99,11 @@ class PDController(LocalController):
         points = steer(self.space, states, targets, self.step)
         if self.noise_std > 0:
             points = points + rng.normal(0.0, self.noise_std, size=points.shape)
-        return np.clip(points, self._low, self._high)
+        return self.clip(points)
+
+    def clip(self, setpoints: np.ndarray) -> np.ndarray:
+        """Setpoints clipped into the state space's bounds (wrapped coordinates are left free)."""
+        return np.clip(setpoints, self._low, self._high)
 
     def simulate(self, states: np.ndarray, setpoints: np.ndarray) -> np.ndarray:
         """Physics only: start at rest at ``states``, track ``setpoints`` for ``horizon`` steps.

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -14,9 +12,11 @@ from rrtpi_mj.assets import model_path
 from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.kinematic import KinematicController
 from rrtpi_mj.controllers.pd import PDController
-from rrtpi_mj.domains.base import Domain, StateSpace, Terminal, Transition, first_region_entry
+from rrtpi_mj.domains.base import StateSpace
+from rrtpi_mj.domains.mjcf import add_region_geom
+from rrtpi_mj.domains.robot import Robot, as_regions, check_inside
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.regions import Box, Capsule, Disc, Region
+from rrtpi_mj.regions import Box, Capsule, Region
 from rrtpi_mj.validation import finite_float
 
 __all__ = ["CONTROLLERS", "PRESETS", "PuddleWorld"]
@@ -41,53 +41,9 @@ GOAL_RGBA = (0.20, 0.72, 0.30, 0.9)
 #: that a node already (nearly) sits on, which the discrete particle set makes common in
 #: dense trees, would otherwise add a duplicate node.
 MIN_MOVE = 1e-3
-_GOAL, _HAZARD = int(Terminal.GOAL), int(Terminal.HAZARD)
 
 
-def _add_region_geom(spec: mujoco.MjSpec, region: Region, name: str, rgba: Sequence[float], z: float) -> None:
-    """A visual-only geom (no collisions) drawing ``region`` on the floor at height z."""
-    geom = spec.worldbody.add_geom()
-    geom.name = name
-    geom.rgba = list(rgba)
-    geom.contype = 0
-    geom.conaffinity = 0
-    thickness = 0.05
-    if isinstance(region, Box):
-        geom.type = mujoco.mjtGeom.mjGEOM_BOX
-        geom.pos = [*region.center, z]
-        geom.size = [*region.half_size, thickness]
-    elif isinstance(region, Disc):
-        geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-        geom.pos = [*region.center, z]
-        geom.size = [region.radius, thickness, 0]
-    elif isinstance(region, Capsule):
-        if region.a == region.b:
-            geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-            geom.pos = [*region.a, z]
-            geom.size = [region.radius, thickness, 0]
-        else:
-            # A flat stadium: a box between two cylinders, so the drawing matches the region.
-            a, b = np.asarray(region.a), np.asarray(region.b)
-            length = float(np.linalg.norm(b - a))
-            angle = math.atan2(*(b - a)[::-1])
-            geom.type = mujoco.mjtGeom.mjGEOM_BOX
-            geom.pos = [*((a + b) / 2), z]
-            geom.size = [length / 2, region.radius, thickness]
-            geom.quat = [math.cos(angle / 2), 0, 0, math.sin(angle / 2)]
-            for k, end in enumerate((a, b)):
-                cap = spec.worldbody.add_geom()
-                cap.name = f"{name}_end{k}"
-                cap.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-                cap.pos = [*end, z]
-                cap.size = [region.radius, thickness, 0]
-                cap.rgba = list(rgba)
-                cap.contype = 0
-                cap.conaffinity = 0
-    else:  # pragma: no cover - the Region family is closed
-        raise ConfigurationError(f"cannot draw region {region!r}")
-
-
-class PuddleWorld(Domain):
+class PuddleWorld(Robot):
     """A point mass in a planar world with terminal puddles and a terminal goal region.
 
     Planning states are the mass's (x, y) position in paper units. The reward of a
@@ -114,6 +70,20 @@ class PuddleWorld(Domain):
         ConfigurationError: on any invalid argument, with what to change.
     """
 
+    name = "puddle"
+    summary = "a MuJoCo point mass in the 2-D puddle world"
+    PRESETS = PRESETS
+    PRESET_HELP = {
+        "paper": "one box puddle, start (10,10), goal x,y > 90 (the paper's experiment)",
+        "classic": "the RLPy/Sutton capsule puddles scaled to (0,100)",
+    }
+    DEFAULT_PRESET = "paper"
+    CONTROLLERS = CONTROLLERS
+    CONTROLLER_HELP = {
+        "pd": "MuJoCo point mass, PD position servos (step in paper units, default 1)",
+        "kinematic": "the paper code's straight step, no physics",
+    }
+    hazard_name = "puddle"
     state_names = ("x", "y")
 
     def __init__(
@@ -139,46 +109,19 @@ class PuddleWorld(Domain):
         corners = Box(lo, hi)  # type: ignore[arg-type]  # validates the pairs: finite, lo < hi
         lo, hi = corners.lo, corners.hi
         self.space = StateSpace(lo, hi)
-        self.gamma = finite_float(gamma, "gamma")
-        if not 0 <= self.gamma < 1:
-            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
-        self.step_reward = finite_float(step_reward, "step_reward")
-        self.goal_reward = finite_float(goal_reward, "goal_reward")
-        self.puddle_reward = finite_float(puddle_reward, "puddle_reward")
+        self._set_gamma(gamma)
+        self._set_rewards(step_reward, goal_reward, puddle_reward)
 
         if goal is None:
             goal = Box((90.0, 90.0), (100.0, 100.0))
-        if isinstance(puddles, Region):
-            puddles = (puddles,)
-        try:
-            puddles = tuple(puddles)
-        except TypeError:
-            raise ConfigurationError(f"puddles must be a list of Box, Capsule or Disc, got {puddles!r}") from None
+        puddles = as_regions(puddles, "puddles")
+        if not isinstance(goal, Region):
+            raise ConfigurationError(f"goal must be a Box, Capsule or Disc, got {goal!r}")
         for region, what in [(goal, "goal"), *((p, f"puddle {i}") for i, p in enumerate(puddles))]:
-            if not isinstance(region, Region):
-                raise ConfigurationError(f"{what} must be a Box, Capsule or Disc, got {region!r}")
-            r_lo, r_hi = region.bounds()
-            if np.any(r_lo < np.asarray(lo) - 1e-9) or np.any(r_hi > np.asarray(hi) + 1e-9):
-                raise ConfigurationError(
-                    f"{what} {region!r} lies partly outside the state space {lo}-{hi}; move or "
-                    "shrink it, or widen bounds"
-                )
+            check_inside(region, what, lo, hi, "the state space")
         self.goal: Region = goal
-        self.puddles: tuple[Region, ...] = puddles
-
-        try:
-            start_arr = np.asarray(start, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ConfigurationError(f"start must be a pair of numbers, got {start!r}") from exc
-        if start_arr.shape != (2,) or not np.all(np.isfinite(start_arr)):
-            raise ConfigurationError(f"start must be a finite pair (x, y), got {start!r}")
-        if not (np.all(start_arr > lo) and np.all(start_arr < hi)):
-            raise ConfigurationError(f"start {tuple(start_arr)} must lie strictly inside the state space {lo}-{hi}")
-        code = int(self.classify(start_arr[None])[0])
-        if code != Terminal.NONE:
-            where = "the goal" if code == Terminal.GOAL else "a puddle"
-            raise ConfigurationError(f"start {tuple(start_arr)} lies inside {where}; move the start or the region")
-        self.start = start_arr
+        self.hazards: tuple[Region, ...] = puddles
+        self.start = self._check_start(start)
 
         self.model = self._build_model()
         self.controller, self.controller_name = self._make_controller(controller, step, noise_std, horizon)
@@ -215,77 +158,28 @@ class PuddleWorld(Domain):
             self.model, self.space, step, qpos_adr, horizon=30 if horizon is None else horizon, noise_std=noise
         ), "pd"
 
-    @classmethod
-    def preset(cls, name: str, **overrides: Any) -> PuddleWorld:
-        """A named layout ("paper" or "classic"), with any constructor argument overridden.
-
-        Raises:
-            ConfigurationError: on an unknown name.
-        """
-        if name not in PRESETS:
-            raise ConfigurationError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-        known = set(inspect.signature(cls.__init__).parameters) - {"self"}
-        unknown = sorted(set(overrides) - known)
-        if unknown:
-            raise ConfigurationError(f"unknown PuddleWorld option(s) {unknown}; the options are {sorted(known)}")
-        return cls(**{**PRESETS[name], **overrides})
-
-    # -- the generative model ---------------------------------------------------------------
+    @property
+    def puddles(self) -> tuple[Region, ...]:
+        """The puddles (the hazards)."""
+        return self.hazards
 
     @property
-    def regions(self) -> list[tuple[Region, Terminal]]:
-        """Every terminal region with its kind, the goal first."""
-        return [(self.goal, Terminal.GOAL), *((p, Terminal.HAZARD) for p in self.puddles)]
+    def puddle_reward(self) -> float:
+        return self.hazard_reward
 
-    def classify(self, states: np.ndarray) -> np.ndarray:
-        states = np.asarray(states, dtype=float).reshape(-1, 2)
-        codes = np.zeros(len(states), dtype=np.int8)
-        for region, code in reversed(self.regions):  # the goal, listed first, wins ties
-            codes[region.contains(states)] = code
-        return codes
-
-    def reward_of(self, codes: np.ndarray) -> np.ndarray:
-        """(B,) the reward of reaching states of these Terminal codes."""
-        rewards = np.full(len(codes), self.step_reward)
-        rewards[codes == _GOAL] = self.goal_reward
-        rewards[codes == _HAZARD] = self.puddle_reward
-        return rewards
-
-    def extend(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> Transition:
-        states = np.asarray(states, dtype=float)
-        path = self.controller.move(states, np.asarray(targets, dtype=float), rng)
-        regions = self.regions
-        entry = first_region_entry(path, [r for r, _ in regions], [int(c) for _, c in regions])
-        rows = np.arange(len(path))
-        seg = np.maximum(entry.segment, 0)
-        p0, p1 = path[rows, seg], path[rows, seg + 1]
-        stop = p0 + entry.t[:, None] * (p1 - p0)
-        hit = entry.segment >= 0
-        next_states = np.where(hit[:, None], stop, path[:, -1])
-        codes = entry.code
-        valid = np.all(np.isfinite(path), axis=(1, 2)) & (self.space.distance(states, next_states) >= self.min_move)
-        return Transition(next_states, self.reward_of(codes), codes, valid)
+    def workspace(self, states: np.ndarray) -> np.ndarray:
+        """The point mass's position is the planning state."""
+        return np.asarray(states, dtype=float)
 
     # -- MuJoCo -----------------------------------------------------------------------------
 
     def _build_model(self) -> mujoco.MjModel:
         """The point-mass MJCF with the puddles and the goal added as visual geoms."""
         spec = mujoco.MjSpec.from_file(str(model_path("point_mass_puddle.xml")))
-        _add_region_geom(spec, self.goal, "goal", GOAL_RGBA, 0.06)
+        add_region_geom(spec, self.goal, "goal", GOAL_RGBA, 0.06)
         for i, puddle in enumerate(self.puddles):
-            _add_region_geom(spec, puddle, f"puddle_{i}", PUDDLE_RGBA, 0.05 + 0.002 * i)
+            add_region_geom(spec, puddle, f"puddle_{i}", PUDDLE_RGBA, 0.05 + 0.002 * i)
         return spec.compile()
 
     def config(self) -> dict[str, Any]:
-        return {
-            "type": "PuddleWorld",
-            "start": self.start.tolist(),
-            "bounds": [list(self.space.low), list(self.space.high)],
-            "puddles": [p.to_dict() for p in self.puddles],
-            "goal": self.goal.to_dict(),
-            "controller": self.controller_name,
-            "controller_config": self.controller.config(),
-            "step": self.step,
-            "gamma": self.gamma,
-            "rewards": {"step": self.step_reward, "goal": self.goal_reward, "puddle": self.puddle_reward},
-        }
+        return {**self.base_config(), "puddles": [p.to_dict() for p in self.puddles]}

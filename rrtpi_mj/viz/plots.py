@@ -16,6 +16,7 @@ from rrtpi_mj.rrst import Tree
 
 __all__ = [
     "draw_regions",
+    "plot_workspace",
     "plot_path",
     "plot_tree",
     "plot_value",
@@ -25,8 +26,22 @@ __all__ = [
 
 REGION_STYLE = {
     Terminal.GOAL: dict(facecolor="#3cb44b", edgecolor="#1e7a2e", alpha=0.55, label="goal"),
-    Terminal.HAZARD: dict(facecolor="#6b7080", edgecolor="#3d404a", alpha=0.55, label="puddle"),
+    Terminal.HAZARD: dict(facecolor="#6b7080", edgecolor="#3d404a", alpha=0.55, label="hazard"),
 }
+
+
+def _in_state_space(domain: Domain) -> bool:
+    """Whether the domain's regions are drawn directly in its state space (no workspace map)."""
+    return not getattr(domain, "workspace_names", ())
+
+
+def _terminal_grid(domain: Domain, resolution: int = 300) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Terminal codes on a grid over the first two state coordinates: xs, ys, codes[y, x]."""
+    low, high = domain.space.low, domain.space.high
+    xs = np.linspace(low[0], high[0], resolution)
+    ys = np.linspace(low[1], high[1], resolution)
+    gx, gy = np.meshgrid(xs, ys)
+    return xs, ys, domain.classify(np.column_stack([gx.ravel(), gy.ravel()])).reshape(resolution, resolution)
 
 
 def _limits(ax: Axes, domain: Domain) -> None:
@@ -39,15 +54,31 @@ def _limits(ax: Axes, domain: Domain) -> None:
     ax.set_ylabel(names[1])
 
 
-def draw_regions(ax: Axes, domain: Domain) -> None:
-    """Draw the domain's terminal regions (if it has ``regions``) as filled polygons."""
-    seen: set[Terminal] = set()
-    for region, code in getattr(domain, "regions", []):
-        style = dict(REGION_STYLE[Terminal(code)])
-        if code in seen:
-            style.pop("label")
-        seen.add(Terminal(code))
-        ax.add_patch(Polygon(region.outline(128), closed=True, zorder=1, **style))
+def draw_regions(ax: Axes, domain: Domain, *, workspace: bool = False) -> None:
+    """Draw the domain's terminal regions (if it has ``regions``), filled.
+
+    In the state space, a domain whose regions live in a workspace (an arm's fingertip
+    plane) gets them as the set of states that classify as terminal, on a fine grid;
+    ``workspace=True`` draws the regions themselves in the workspace plane.
+    """
+    hazard = getattr(domain, "hazard_name", "hazard")
+    if workspace or _in_state_space(domain):
+        seen: set[Terminal] = set()
+        for region, code in getattr(domain, "regions", []):
+            style = dict(REGION_STYLE[Terminal(code)])
+            style["label"] = "goal" if code == Terminal.GOAL else hazard
+            if code in seen:
+                style.pop("label")
+            seen.add(Terminal(code))
+            ax.add_patch(Polygon(region.outline(128), closed=True, zorder=1, **style))
+        return
+    xs, ys, codes = _terminal_grid(domain)
+    for code in (Terminal.GOAL, Terminal.HAZARD):
+        style = REGION_STYLE[code]
+        mask = (codes == code).astype(float)
+        if mask.any():
+            ax.contourf(xs, ys, mask, levels=[0.5, 1.5], colors=[style["facecolor"]], alpha=style["alpha"], zorder=1)
+            ax.contour(xs, ys, mask, levels=[0.5], colors=[style["edgecolor"]], linewidths=0.8, zorder=1)
 
 
 def plot_tree(
@@ -97,22 +128,71 @@ def plot_value(ax: Axes, domain: Domain, value: Any, resolution: int = 200) -> N
     image = ax.imshow(
         grid, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), cmap="viridis", aspect="equal", zorder=0
     )
-    for region, _code in getattr(domain, "regions", []):
-        ax.add_patch(Polygon(region.outline(128), closed=True, fill=False, edgecolor="white", linewidth=1.0))
+    if _in_state_space(domain):
+        for region, _code in getattr(domain, "regions", []):
+            ax.add_patch(Polygon(region.outline(128), closed=True, fill=False, edgecolor="white", linewidth=1.0))
+    else:
+        cx, cy, codes = _terminal_grid(domain)
+        ax.contour(cx, cy, (codes != 0).astype(float), levels=[0.5], colors="white", linewidths=1.0)
     _limits(ax, domain)
     ax.figure.colorbar(image, ax=ax, label="V", shrink=0.8)
 
 
+def _split_at_wraps(domain: Domain, path: np.ndarray) -> list[np.ndarray]:
+    """Pieces of a polyline (K, >=2) that do not jump across a wrapped coordinate's seam."""
+    half = 0.5 * (np.asarray(domain.space.high) - domain.space.low)[:2]
+    jumps = np.flatnonzero(np.any(np.abs(np.diff(path[:, :2], axis=0)) > half, axis=1)) + 1
+    return np.split(path, jumps)
+
+
 def plot_path(ax: Axes, domain: Domain, path: np.ndarray, *, color: str = "#d62728", label: str | None = None) -> None:
-    """Draw a path of states (K, d) over the first two coordinates."""
+    """Draw a path of states (K, d) over the first two coordinates (broken where it wraps around)."""
     path = np.asarray(path)
-    ax.plot(path[:, 0], path[:, 1], color=color, linewidth=2.0, zorder=5, label=label)
+    for i, piece in enumerate(_split_at_wraps(domain, path)):
+        ax.plot(piece[:, 0], piece[:, 1], color=color, linewidth=2.0, zorder=5, label=label if i == 0 else None)
     ax.scatter(path[-1, 0], path[-1, 1], color=color, s=30, zorder=6)
     _limits(ax, domain)
 
 
+def plot_workspace(
+    ax: Axes, domain: Any, path: np.ndarray, tree: Tree | None = None, *, color: str = "#d62728"
+) -> None:
+    """The workspace view of an arm: regions, the fingertip's path, the arm at start and end.
+
+    Args:
+        domain: a Robot with ``workspace`` (and ``arm_points`` to draw the links).
+        path: (K, d) planning states of the path.
+        tree: if given, the fingertip positions of its nodes are drawn faintly.
+    """
+    path = np.asarray(path)
+    draw_regions(ax, domain, workspace=True)
+    if tree is not None:
+        tips = domain.workspace(tree.states)
+        ax.scatter(tips[:, 0], tips[:, 1], s=1, color="#9fb3cf", zorder=2, linewidths=0, label="tree nodes (fingertip)")
+    trace = domain.workspace(path)
+    ax.plot(trace[:, 0], trace[:, 1], color=color, linewidth=2.0, zorder=5, label="fingertip path")
+    if hasattr(domain, "arm_points"):
+        for state, shade, what in ((path[0], "#222222", "arm at start"), (path[-1], "#7a4fa3", "arm at end")):
+            arm = domain.arm_points(state)
+            ax.plot(arm[:, 0], arm[:, 1], "-o", color=shade, linewidth=3, markersize=4, zorder=6, label=what)
+    reach = getattr(domain, "reach", None)
+    base = getattr(domain, "base", np.zeros(2))
+    if reach is not None:
+        for r in reach:
+            angle = np.linspace(0, 2 * np.pi, 256)
+            ax.plot(base[0] + r * np.cos(angle), base[1] + r * np.sin(angle), ":", color="#888888", linewidth=0.8)
+    names = getattr(domain, "workspace_names", ()) or ("x", "y")
+    ax.set_xlabel(f"{names[0]} (m)")
+    ax.set_ylabel(f"{names[1]} (m)")
+    ax.set_aspect("equal")
+    if reach is not None:
+        pad = 1.1 * reach[1]
+        ax.set_xlim(base[0] - pad, base[0] + pad)
+        ax.set_ylim(base[1] - pad, base[1] + pad)
+
+
 def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110) -> list[Path]:
-    """Write tree.png, value.png and best_path.png for a Result into ``out_dir``.
+    """Write tree.png, value.png and best_path.png (and workspace.png for an arm) into ``out_dir``.
 
     Returns:
         The paths written.
@@ -151,4 +231,13 @@ def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110) -> lis
     ax.set_title(f"Best tree path, length {length:.2f}, {reached} the goal")
     written.append(out_dir / "best_path.png")
     fig.savefig(written[-1], dpi=dpi, bbox_inches="tight")
+
+    if not _in_state_space(domain):
+        fig = Figure(figsize=(6.0, 5.8))
+        ax = fig.add_subplot()
+        plot_workspace(ax, domain, path, tree)
+        ax.legend(loc="lower left", fontsize=7, markerscale=3)
+        ax.set_title(f"Workspace: best path, {reached} the target")
+        written.append(out_dir / "workspace.png")
+        fig.savefig(written[-1], dpi=dpi, bbox_inches="tight")
     return written

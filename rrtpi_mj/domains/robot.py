@@ -1,0 +1,248 @@
+"""The Robot protocol: a MuJoCo robot task whose terminal regions live in a planar workspace.
+
+A ``Robot`` is a ``Domain`` (what the algorithm needs) plus what the command line, the
+figures and the experiments need: a name, presets, controllers, the compiled MuJoCo model
+and a map ``workspace(states)`` from planning states to the plane where the goal and the
+hazards are drawn (the identity for the point mass, the fingertip for an arm).
+
+The generative model is shared: ``extend`` runs the robot's local controller, maps every
+physics substep of the motion into the workspace and stops it where it first enters a
+region (``first_region_entry``, exact on every segment between substeps). A robot module
+therefore only builds its model, its controller and its workspace map.
+"""
+
+from __future__ import annotations
+
+import abc
+import inspect
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
+
+import numpy as np
+
+from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.regions import Region
+from rrtpi_mj.validation import finite_float
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from rrtpi_mj.controllers.base import LocalController
+
+__all__ = ["Robot", "as_regions"]
+
+_GOAL, _HAZARD = int(Terminal.GOAL), int(Terminal.HAZARD)
+RobotT = TypeVar("RobotT", bound="Robot")
+
+
+def as_regions(regions: Any, what: str) -> tuple[Region, ...]:
+    """A tuple of Regions from a Region, a list or any iterable of them, or a clear error."""
+    if isinstance(regions, Region):
+        return (regions,)
+    try:
+        out = tuple(regions)
+    except TypeError:
+        raise ConfigurationError(f"{what} must be a list of Box, Capsule or Disc, got {regions!r}") from None
+    for i, region in enumerate(out):
+        if not isinstance(region, Region):
+            raise ConfigurationError(f"{what} {i} must be a Box, Capsule or Disc, got {region!r}")
+    return out
+
+
+class Robot(Domain):
+    """A Domain backed by a MuJoCo model, with a goal and hazards in a planar workspace.
+
+    Subclasses set, in their constructor: ``space``, ``start``, ``gamma``, ``min_move``,
+    ``goal``, ``hazards``, ``model``, ``controller``, ``controller_name``, ``step`` and the
+    three rewards (``_set_rewards``); and implement ``workspace``. Class attributes name the
+    robot for the command line and list its presets and controllers.
+    """
+
+    #: the robot's name on the command line (``rrtpi-mj run NAME``) and in run directories
+    name: ClassVar[str]
+    #: one line for ``rrtpi-mj run --help``
+    summary: ClassVar[str]
+    #: named layouts: constructor arguments
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]]
+    #: one line per preset, for ``--help``
+    PRESET_HELP: ClassVar[Mapping[str, str]]
+    DEFAULT_PRESET: ClassVar[str]
+    #: the controller names the constructor accepts (the first is the default)
+    CONTROLLERS: ClassVar[tuple[str, ...]]
+    #: one line per controller, for ``--help``
+    CONTROLLER_HELP: ClassVar[Mapping[str, str]]
+    #: the best-node rule the command line uses by default (see rrtpi_mj.rrtpi.BEST_LEAF_RULES)
+    DEFAULT_BEST: ClassVar[str] = "value"
+    #: names of the workspace coordinates when they differ from the state's (else empty)
+    workspace_names: ClassVar[tuple[str, ...]] = ()
+    #: what a hazard is called in messages and plots
+    hazard_name: ClassVar[str] = "hazard"
+
+    model: mujoco.MjModel
+    controller: LocalController
+    controller_name: str
+    step: float
+    goal: Region
+    hazards: tuple[Region, ...]
+    step_reward: float
+    goal_reward: float
+    hazard_reward: float
+
+    @abc.abstractmethod
+    def workspace(self, states: np.ndarray) -> np.ndarray:
+        """(..., 2) the workspace point (where regions are tested) of planning states (..., d)."""
+
+    # -- construction helpers ---------------------------------------------------------------
+
+    @classmethod
+    def preset(cls: type[RobotT], name: str, **overrides: Any) -> RobotT:
+        """A named layout with any constructor argument overridden.
+
+        Raises:
+            ConfigurationError: on an unknown preset or option name.
+        """
+        if name not in cls.PRESETS:
+            raise ConfigurationError(f"unknown preset {name!r}; choose one of {', '.join(cls.PRESETS)}")
+        known = set(inspect.signature(cls.__init__).parameters) - {"self"}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ConfigurationError(f"unknown {cls.__name__} option(s) {unknown}; the options are {sorted(known)}")
+        return cls(**{**cls.PRESETS[name], **overrides})
+
+    def _set_rewards(self, step: float, goal: float, hazard: float) -> None:
+        self.step_reward = finite_float(step, "step_reward")
+        self.goal_reward = finite_float(goal, "goal_reward")
+        self.hazard_reward = finite_float(hazard, f"{self.hazard_name}_reward")
+
+    def _set_gamma(self, gamma: float) -> None:
+        self.gamma = finite_float(gamma, "gamma")
+        if not 0 <= self.gamma < 1:
+            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+
+    def _check_start(self, start: Any) -> np.ndarray:
+        """The start as a (d,) array: finite, inside the state space, not terminal."""
+        d = self.space.dim
+        try:
+            arr = np.asarray(start, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"start must be {d} numbers, got {start!r}") from exc
+        if arr.shape != (d,) or not np.all(np.isfinite(arr)):
+            raise ConfigurationError(f"start must be {d} finite numbers {self.state_names}, got {start!r}")
+        low, high, wrap = np.asarray(self.space.low), np.asarray(self.space.high), np.asarray(self.space.wrap)
+        if not np.all(wrap | ((arr > low) & (arr < high))):
+            raise ConfigurationError(
+                f"start {tuple(arr.tolist())} must lie strictly inside the state space "
+                f"{self.space.low}-{self.space.high}"
+            )
+        arr = self.space.normalize(arr)
+        code = int(self.classify(arr[None])[0])
+        if code != Terminal.NONE:
+            article = "an" if self.hazard_name[0] in "aeiou" else "a"
+            where = "the goal" if code == Terminal.GOAL else f"{article} {self.hazard_name}"
+            raise ConfigurationError(f"start {tuple(arr.tolist())} lies inside {where}; move the start or the region")
+        return arr
+
+    # -- the generative model ---------------------------------------------------------------
+
+    @property
+    def regions(self) -> list[tuple[Region, Terminal]]:
+        """Every terminal region of the workspace with its kind, the goal first."""
+        return [(self.goal, Terminal.GOAL), *((h, Terminal.HAZARD) for h in self.hazards)]
+
+    def classify_points(self, points: np.ndarray) -> np.ndarray:
+        """(N,) int8 Terminal codes of workspace points (N, 2); the goal wins ties."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        codes = np.zeros(len(points), dtype=np.int8)
+        for region, code in reversed(self.regions):
+            codes[region.contains(points)] = code
+        return codes
+
+    def classify(self, states: np.ndarray) -> np.ndarray:
+        states = np.asarray(states, dtype=float).reshape(-1, self.space.dim)
+        return self.classify_points(self.workspace(states))
+
+    def reward_of(self, codes: np.ndarray) -> np.ndarray:
+        """(B,) the reward of reaching states of these Terminal codes."""
+        rewards = np.full(len(codes), self.step_reward)
+        rewards[codes == _GOAL] = self.goal_reward
+        rewards[codes == _HAZARD] = self.hazard_reward
+        return rewards
+
+    def stop_at_regions(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where each motion ends: its first entry into a region, or its last state.
+
+        Args:
+            path: (B, K, d) planning states along each motion (K >= 2).
+
+        Returns:
+            next_states (B, d) and their Terminal codes (B,). A terminal next state is
+            interpolated between the two substeps whose workspace chord enters the region,
+            and always classifies as that region. An entry whose interpolated state falls
+            outside the region (the chord grazes it where the workspace map bends) is no
+            entry: the search goes on along the rest of the motion.
+        """
+        path = np.asarray(path, dtype=float)
+        next_states, codes, grazed = self._first_entry(path)
+        for row in np.flatnonzero(grazed >= 0):  # rare: search the rest of that motion
+            offset = 0
+            segment = int(grazed[row])
+            while segment >= 0 and path.shape[1] - (offset + segment + 1) >= 2:
+                offset += segment + 1
+                state, code, graze = self._first_entry(path[row : row + 1, offset:])
+                next_states[row], codes[row], segment = state[0], code[0], int(graze[0])
+        return next_states, codes
+
+    def _first_entry(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One pass of ``stop_at_regions``: also (B,) the grazed segment, -1 where none."""
+        regions = self.regions
+        points = self.workspace(path)
+        # Region i is coded i + 1, so that the check below tests the very region entered.
+        entry = first_region_entry(points, [r for r, _ in regions], list(range(1, len(regions) + 1)))
+        kinds = np.array([0, *(int(c) for _, c in regions)], dtype=np.int8)
+        rows = np.arange(len(path))
+        seg = np.maximum(entry.segment, 0)
+        p0, p1 = path[rows, seg], path[rows, seg + 1]
+        stop = p0 + entry.t[:, None] * (p1 - p0)
+        hit = entry.segment >= 0
+        ok = hit.copy()
+        if self.workspace_names and hit.any():  # a bent workspace map: check the state itself
+            stop_points = self.workspace(stop)
+            for i, (region, _) in enumerate(regions):
+                mine = hit & (entry.code == i + 1)
+                ok[mine] = region.contains(stop_points[mine])
+        next_states = np.where(ok[:, None], stop, path[:, -1])
+        codes = np.where(ok, kinds[entry.code], 0).astype(np.int8)
+        grazed = np.where(hit & ~ok, entry.segment, -1)
+        return next_states, codes, grazed
+
+    def extend(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> Transition:
+        states = np.asarray(states, dtype=float)
+        path = self.controller.move(states, np.asarray(targets, dtype=float), rng)
+        next_states, codes = self.stop_at_regions(path)
+        valid = np.all(np.isfinite(path), axis=(1, 2)) & (self.space.distance(states, next_states) >= self.min_move)
+        return Transition(next_states, self.reward_of(codes), codes, valid)
+
+    def base_config(self) -> dict[str, Any]:
+        """The config fields every robot shares."""
+        return {
+            "type": type(self).__name__,
+            "robot": self.name,
+            "start": self.start.tolist(),
+            "bounds": [list(self.space.low), list(self.space.high)],
+            "wrap": list(self.space.wrap),
+            "goal": self.goal.to_dict(),
+            "hazards": [h.to_dict() for h in self.hazards],
+            "controller": self.controller_name,
+            "controller_config": self.controller.config(),
+            "step": self.step,
+            "gamma": self.gamma,
+            "rewards": {"step": self.step_reward, "goal": self.goal_reward, self.hazard_name: self.hazard_reward},
+        }
+
+
+def check_inside(region: Region, what: str, low: Sequence[float], high: Sequence[float], where: str) -> None:
+    """Refuse a region that does not lie inside the box low-high."""
+    r_lo, r_hi = region.bounds()
+    if np.any(r_lo < np.asarray(low) - 1e-9) or np.any(r_hi > np.asarray(high) + 1e-9):
+        raise ConfigurationError(f"{what} {region!r} lies partly outside {where} {tuple(low)}-{tuple(high)}")
