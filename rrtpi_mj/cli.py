@@ -1,4 +1,4 @@
-"""The ``rrtpi-mj`` command line: ``rrtpi-mj run ROBOT [...]`` for every registered robot."""
+"""The ``rrtpi-mj`` command line: ``run ROBOT [...]`` for every registered robot, ``render RUN_DIR``."""
 
 from __future__ import annotations
 
@@ -115,6 +115,9 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
     )
     out.add_argument("--force", action="store_true", help="replace a non-empty output directory")
     out.add_argument("--no-figures", action="store_true", help="skip the PNG plots")
+    out.add_argument(
+        "--video", action="store_true", help="also render video.mp4: the robot replaying the best path (see render)"
+    )
     out.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -175,7 +178,62 @@ def build_parser() -> argparse.ArgumentParser:
     robots = run.add_subparsers(dest="robot", metavar="ROBOT", required=True)
     for name in ROBOTS:
         _add_robot_parser(robots, name)
+
+    render = commands.add_parser(
+        "render",
+        help="render a run's best path to an MP4 video (headless)",
+        description="Replay a run's best path through the robot's own local controller in MuJoCo and write "
+        "an H.264 MP4, with the final tree drawn into the scene (edges coloured by V) and the path in red. "
+        "Needs no display: with none, MuJoCo renders through EGL.",
+    )
+    render.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="the output directory of `rrtpi-mj run`")
+    _add_video_options(render)
+    render.add_argument("--out", type=Path, default=None, help="the MP4 to write (default RUN_DIR/video.mp4)")
+    render.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
+
+
+def _add_video_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fps", type=_positive_int, default=30, help="video frames per second (default 30)")
+    parser.add_argument("--size", default="640x480", help="WIDTHxHEIGHT in pixels, both even (default 640x480)")
+    parser.add_argument(
+        "--speed",
+        type=_positive_float,
+        default=None,
+        help="simulated seconds per video second (default: real time, or faster so the video lasts about 15 s)",
+    )
+
+
+def _render(run_dir: Path, out: Path | None, fps: int, size: str, speed: float | None, quiet: bool) -> int:
+    import numpy as np
+
+    from rrtpi_mj.run_directory import load_run
+    from rrtpi_mj.viz.video import parse_size, render_video
+
+    width_height = parse_size(size)
+    saved = load_run(run_dir)
+    out = out if out is not None else saved.directory / "video.mp4"
+    seed = int(saved.metrics.get("config", {}).get("seed", 0))
+    stats = render_video(
+        saved.domain,
+        saved.best_path,
+        out,
+        tree_states=saved.states,
+        tree_parents=saved.parents,
+        node_values=saved.values,
+        fps=fps,
+        size=width_height,
+        speed=speed,
+        progress=not quiet,
+        rng=np.random.default_rng(seed),
+    )
+    ended = {0: "ends in no terminal region", 1: "ends in the goal", 2: "ends in a hazard"}[stats.terminal]
+    print(
+        f"wrote {stats.path}: {stats.frames} frames, {stats.width}x{stats.height} at {stats.fps} fps, "
+        f"{stats.simulated_seconds:.1f} s simulated at {stats.speed:.2f}x; the replay {ended}; "
+        f"rendered at {stats.render_fps:.1f} frames/s"
+    )
+    return 0
 
 
 class _ProgressBar:
@@ -261,6 +319,8 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
         f"{'reaches' if result.reached_goal else 'does not reach'} the goal; {wall:.1f} s"
     )
     print(f"wrote {out}/")
+    if args.video:
+        return _render(out, None, 30, "640x480", None, args.quiet)
     return 0
 
 
@@ -272,6 +332,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run_robot(args, argv)
+        if args.command == "render":
+            return _render(args.run_dir, args.out, args.fps, args.size, args.speed, args.quiet)
     except RRTPIError as exc:
         print(f"rrtpi-mj: error: {exc}", file=sys.stderr)
         return 2

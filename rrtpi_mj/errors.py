@@ -17,3 +17,11 @@ class RRSTStalledError(RRTPIError, RuntimeError):
 
 class OutputDirectoryError(RRTPIError, FileExistsError):
     """The requested output directory exists and is not empty."""
+
+
+class RenderingError(RRTPIError, RuntimeError):
+    """No OpenGL backend could render; the message says which variable or package to set."""
+
+
+class RunDirectoryError(RRTPIError, ValueError):
+    """A run directory is missing a file, or a file in it is corrupt; the message names it."""

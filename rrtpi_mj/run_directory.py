@@ -1,4 +1,4 @@
-"""A run's output directory: metrics.json, best_path.csv, tree.npz and figures, written atomically."""
+"""A run's output directory: metrics.json, best_path.csv, tree.npz and figures, written atomically and read back."""
 
 from __future__ import annotations
 
@@ -7,15 +7,17 @@ import json
 import os
 import shutil
 import tempfile
+import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.errors import OutputDirectoryError
+from rrtpi_mj.errors import OutputDirectoryError, RunDirectoryError
 from rrtpi_mj.rrtpi import BEST_LEAF_RULES, Result
 
-__all__ = ["check_output_dir", "run_summary", "write_run"]
+__all__ = ["SavedRun", "check_output_dir", "load_run", "run_summary", "write_run"]
 
 
 def check_output_dir(out_dir: str | Path, *, force: bool = False) -> Path:
@@ -174,3 +176,86 @@ def write_run(
         if trash is not None:
             shutil.rmtree(trash, ignore_errors=True)
     return out
+
+
+@dataclass(frozen=True)
+class SavedRun:
+    """A run directory read back: its metrics, its robot, and its final tree.
+
+    Attributes:
+        directory: the run directory.
+        metrics: metrics.json as a dict.
+        domain: the robot rebuilt from the config in metrics.json.
+        states, parents, rewards, terminal, values: the final tree (tree.npz) and V at its nodes.
+        best_path_nodes: the node indices of the best path, first the root.
+    """
+
+    directory: Path
+    metrics: dict[str, Any]
+    domain: Any
+    states: np.ndarray
+    parents: np.ndarray
+    rewards: np.ndarray
+    terminal: np.ndarray
+    values: np.ndarray
+    best_path_nodes: np.ndarray
+
+    @property
+    def best_path(self) -> np.ndarray:
+        """(K, d) the states of the best path."""
+        return self.states[self.best_path_nodes]
+
+
+_TREE_ARRAYS = ("states", "parents", "rewards", "terminal", "values", "best_path_nodes")
+
+
+def load_run(run_dir: str | Path) -> SavedRun:
+    """Read a run directory written by ``write_run``; nothing in it is unpickled or executed.
+
+    Raises:
+        RunDirectoryError: a file is missing, truncated or corrupt (the message names it).
+        ConfigurationError: the robot in metrics.json cannot be rebuilt.
+    """
+    from rrtpi_mj.domains import robot_class
+
+    directory = Path(run_dir).expanduser()
+    if not directory.is_dir():
+        raise RunDirectoryError(f"{directory} is not a directory; give the output directory of `rrtpi-mj run`")
+    metrics_file = directory / "metrics.json"
+    try:
+        metrics = json.loads(metrics_file.read_text())
+        domain_config = metrics["config"]["domain"]
+        robot = domain_config["robot"]
+    except FileNotFoundError:
+        raise RunDirectoryError(f"{metrics_file} is missing: {directory} is not a run directory") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise RunDirectoryError(f"{metrics_file} is not valid JSON ({exc}); the file is corrupt or truncated") from None
+    except (KeyError, TypeError):
+        raise RunDirectoryError(f"{metrics_file} has no config.domain.robot; was it written by rrtpi-mj run?") from None
+    domain = robot_class(robot).from_config(domain_config)
+    tree_file = directory / "tree.npz"
+    try:
+        with np.load(tree_file, allow_pickle=False) as npz:
+            arrays = {name: np.asarray(npz[name]) for name in _TREE_ARRAYS}
+    except FileNotFoundError:
+        raise RunDirectoryError(f"{tree_file} is missing") from None
+    except KeyError as exc:
+        raise RunDirectoryError(f"{tree_file} lacks the array {exc}; the file is corrupt") from None
+    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise RunDirectoryError(f"{tree_file} cannot be read ({exc}); the file is corrupt or truncated") from None
+    n = len(arrays["states"])
+    nodes = arrays["best_path_nodes"]
+    ok = (
+        arrays["states"].ndim == 2
+        and arrays["states"].shape[1] == domain.space.dim
+        and all(len(arrays[k]) == n for k in ("parents", "rewards", "terminal", "values"))
+        and nodes.ndim == 1
+        and len(nodes) >= 1
+        and np.issubdtype(nodes.dtype, np.integer)
+        and np.all((nodes >= 0) & (nodes < n))
+        and np.issubdtype(arrays["parents"].dtype, np.integer)
+        and np.all((arrays["parents"][1:] >= 0) & (arrays["parents"][1:] < n))
+    )
+    if not ok:
+        raise RunDirectoryError(f"{tree_file} holds arrays of inconsistent shapes or indices; the file is corrupt")
+    return SavedRun(directory=directory, metrics=metrics, domain=domain, **arrays)

@@ -141,6 +141,14 @@ def test_help_explains_every_option(capsys):
     assert "run" in capsys.readouterr().out
 
 
+def test_reacher_script_in_subprocess(tmp_path):
+    out = tmp_path / "arm"
+    argv = [sys.executable, str(ROOT / "scripts" / "run_reacher.py"), "--out", str(out), "--no-figures", *TINY]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "reacher/easy, pd controller" in done.stdout and (out / "metrics.json").is_file()
+
+
 def test_script_and_console_entry_in_subprocess(tmp_path):
     """The thin script and `python -m rrtpi_mj` run as a user would run them."""
     out = tmp_path / "script"
@@ -188,8 +196,12 @@ def test_run_reacher_writes_everything(tmp_path, controller, capsys):
     # The fingertip columns are the forward kinematics of the joint columns (0.12 m links).
     fk = 0.12 * np.column_stack([np.cos(q[:, 0]) + np.cos(q.sum(1)), np.sin(q[:, 0]) + np.sin(q.sum(1))])
     np.testing.assert_allclose(tip, fk, atol=1e-8)
-    if metrics["reached_goal"]:
-        assert np.hypot(*(tip[-1] - [-0.15, 0.10])) < 0.05
+    # The terminal column agrees with the geometry of the fingertip column.
+    in_target = np.hypot(*(tip - [-0.15, 0.10]).T) < 0.05
+    in_obstacle = np.hypot(*(tip - [0.06, 0.19]).T) < 0.04
+    expected = np.where(in_target, 1, np.where(in_obstacle, 2, 0))
+    np.testing.assert_array_equal([int(r["terminal"]) for r in rows], expected)
+    assert metrics["reached_goal"] == bool(in_target[-1])
 
 
 def test_reacher_options_are_checked(tmp_path, capsys):

@@ -331,3 +331,31 @@ def test_registry_and_unknown_preset():
         robot_class("walker")
     with pytest.raises(ConfigurationError, match="unknown Reacher option"):
         Reacher.preset("easy", puddles=[])
+
+
+def test_a_chord_that_only_grazes_is_no_entry_and_the_search_goes_on():
+    """Substeps far apart: the chord between two fingertip points cuts a small obstacle that
+    the arm's real (arc) motion misses; the motion must go on and end in the target."""
+    world = Reacher(start=(0.0, 0.0), target=(-0.17, 0.17), target_radius=0.03, obstacles=[Disc((0.12, 0.12), 0.02)])
+    sweep = np.linspace(math.pi / 2, math.pi, 21)
+    path = np.array([[0.0, 0.0], *([a, 0.0] for a in sweep)])
+    tips = world.workspace(path)
+    # The first chord, (0.24, 0) -> (0, 0.24), passes through the obstacle's centre...
+    assert Disc((0.12, 0.12), 0.02).segment_interval(tips[:1], tips[1:2])[0][0] < 0.5
+    # ...but the arm at any angle between keeps its fingertip 0.24 from the shoulder.
+    stop = world.stop_at_regions(path[None])
+    assert stop.codes[0] == Terminal.GOAL
+    assert stop.segment[0] >= 1
+    assert np.hypot(*(world.workspace(stop.next_states[0]) - [-0.17, 0.17])) < 0.03
+    # Without the graze rule the same path would have ended in the obstacle.
+    assert world.classify(np.array([[math.pi / 4, 0.0]]))[0] == Terminal.NONE
+
+
+def test_diverging_extensions_are_invalid_and_never_leave_the_space():
+    world = Reacher.preset("easy", noise_std=10.0)
+    rng = np.random.default_rng(0)
+    states, targets = world.space.sample_uniform(200, rng), world.space.sample_uniform(200, rng)
+    out = world.extend(states, targets, rng)
+    assert 0 < out.valid.sum() < 200, "violent setpoints: some motions leave the wrist range and are refused"
+    assert np.all(world.space.contains(out.next_states))
+    assert np.all(out.next_states[:, 0] >= -math.pi) and np.all(out.next_states[:, 0] < math.pi)

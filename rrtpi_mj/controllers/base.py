@@ -51,5 +51,10 @@ class LocalController(abc.ABC):
             wrapped coordinates are not normalised.
         """
 
+    @property
+    def substep_seconds(self) -> float | None:
+        """Simulated seconds between two states of a motion; None for a physics-free controller."""
+        return None
+
     def config(self) -> dict[str, object]:
         return {"type": type(self).__name__, "step": self.step}

@@ -171,6 +171,10 @@ class MinkIKController(LocalController):
     def _position(self, configuration: Any) -> np.ndarray:
         return configuration.get_transform_frame_to_world(self.frame_name, self.frame_type).translation()
 
+    @property
+    def substep_seconds(self) -> float:
+        return self.pd.substep_seconds
+
     def move(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         states = np.asarray(states, dtype=float)
         setpoints = self.ik_targets(states, targets)

@@ -132,6 +132,10 @@ class PDController(LocalController):
         qpos = out[:, :, self._qpos_offset + self.qpos_adr]
         return np.concatenate([states[:, None, :], qpos], axis=1)
 
+    @property
+    def substep_seconds(self) -> float:
+        return float(self.model.opt.timestep)
+
     def move(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return self.simulate(states, self.setpoints(states, targets, rng))
 

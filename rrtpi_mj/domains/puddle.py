@@ -85,6 +85,9 @@ class PuddleWorld(Robot):
     }
     hazard_name = "puddle"
     state_names = ("x", "y")
+    camera = "top"
+    scene_z = 0.12  # above the puddle and goal slabs
+    scene_lift = 0.05
 
     def __init__(
         self,
@@ -102,6 +105,7 @@ class PuddleWorld(Robot):
         noise_std: float | None = None,
         horizon: int | None = None,
     ) -> None:
+        self._record_args(locals())
         try:
             lo, hi = bounds
         except (TypeError, ValueError) as exc:
@@ -115,6 +119,7 @@ class PuddleWorld(Robot):
         if goal is None:
             goal = Box((90.0, 90.0), (100.0, 100.0))
         puddles = as_regions(puddles, "puddles")
+        self._args["puddles"] = puddles  # an iterator is consumed once: keep the tuple
         if not isinstance(goal, Region):
             raise ConfigurationError(f"goal must be a Box, Capsule or Disc, got {goal!r}")
         for region, what in [(goal, "goal"), *((p, f"puddle {i}") for i, p in enumerate(puddles))]:
@@ -124,6 +129,7 @@ class PuddleWorld(Robot):
         self.start = self._check_start(start)
 
         self.model = self._build_model()
+        self.qpos_adr = np.array([self.model.joint(n).qposadr[0] for n in ("root_x", "root_y")])
         self.controller, self.controller_name = self._make_controller(controller, step, noise_std, horizon)
         self.step = self.controller.step
         self.min_move = MIN_MOVE * self.step

@@ -113,6 +113,9 @@ class Reacher(Robot):
     DEFAULT_BEST = "goal-value"
     state_names = ("shoulder", "wrist")
     workspace_names = ("finger_x", "finger_y")
+    camera = "fixed"  # dm_control's top-down view of the arena
+    scene_z = 0.001  # the tree just above the floor
+    scene_lift = 0.02  # the fingertip's path above the obstacles
 
     def __init__(
         self,
@@ -130,6 +133,7 @@ class Reacher(Robot):
         noise_std: float | None = None,
         horizon: int | None = None,
     ) -> None:
+        self._record_args(locals())
         self._set_gamma(gamma)
         self._set_rewards(step_reward, goal_reward, obstacle_reward)
         spec = mujoco.MjSpec.from_file(reacher_xml_path())
@@ -143,6 +147,7 @@ class Reacher(Robot):
             raise ConfigurationError(f"target must be a pair (x, y) of metres, got {target!r}")
         goal = Disc(center, finite_float(target_radius, "target_radius"))
         obstacles = as_regions(obstacles, "obstacles")
+        self._args["obstacles"] = obstacles
         arena = ((-ARENA, -ARENA), (ARENA, ARENA))
         for region, what in [(goal, "target"), *((o, f"obstacle {i}") for i, o in enumerate(obstacles))]:
             check_inside(region, what, *arena, "the arena")
@@ -159,6 +164,7 @@ class Reacher(Robot):
         self.start = self._check_start(start)
 
         self.model = self._build_model(spec)
+        self.qpos_adr = np.array([self.model.joint(n).qposadr[0] for n in JOINTS])
         self.controller, self.controller_name = self._make_controller(controller, step, noise_std, horizon)
         self.step = self.controller.step
         self.min_move = MIN_MOVE

@@ -7,7 +7,8 @@ hazards are drawn (the identity for the point mass, the fingertip for an arm).
 
 The generative model is shared: ``extend`` runs the robot's local controller, maps every
 physics substep of the motion into the workspace and stops it where it first enters a
-region (``first_region_entry``, exact on every segment between substeps). A robot module
+region (``first_region_entry``, exact on the straight chord between every two substeps'
+workspace points; for an arm the fingertip's true path between them is a slight arc). A robot module
 therefore only builds its model, its controller and its workspace map.
 """
 
@@ -16,13 +17,13 @@ from __future__ import annotations
 import abc
 import inspect
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 
 from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.regions import Region
+from rrtpi_mj.regions import Region, region_from_dict
 from rrtpi_mj.validation import finite_float
 
 if TYPE_CHECKING:
@@ -30,7 +31,7 @@ if TYPE_CHECKING:
 
     from rrtpi_mj.controllers.base import LocalController
 
-__all__ = ["Robot", "as_regions"]
+__all__ = ["Robot", "Stop", "as_regions", "check_inside"]
 
 _GOAL, _HAZARD = int(Terminal.GOAL), int(Terminal.HAZARD)
 RobotT = TypeVar("RobotT", bound="Robot")
@@ -48,6 +49,21 @@ def as_regions(regions: Any, what: str) -> tuple[Region, ...]:
         if not isinstance(region, Region):
             raise ConfigurationError(f"{what} {i} must be a Box, Capsule or Disc, got {region!r}")
     return out
+
+
+class Stop(NamedTuple):
+    """Where a batch of motions ends (see ``Robot.stop_at_regions``).
+
+    Attributes:
+        next_states: (B, d) the first entry into a region, or the motion's last state.
+        codes: (B,) int8 Terminal codes of the next states.
+        segment: (B,) the substep segment path[j] -> path[j+1] the entry lies on, -1 where
+            the motion entered no region.
+    """
+
+    next_states: np.ndarray
+    codes: np.ndarray
+    segment: np.ndarray
 
 
 class Robot(Domain):
@@ -78,6 +94,16 @@ class Robot(Domain):
     workspace_names: ClassVar[tuple[str, ...]] = ()
     #: what a hazard is called in messages and plots
     hazard_name: ClassVar[str] = "hazard"
+    #: the model's camera for videos
+    camera: ClassVar[str]
+    #: the height (world z) at which the tree is drawn into the scene, and how far above it the path
+    scene_z: ClassVar[float] = 0.0
+    scene_lift: ClassVar[float] = 1e-3
+
+    #: qpos addresses of the planning coordinates (for rendering a state)
+    qpos_adr: np.ndarray
+    #: the constructor's arguments, for ``config`` and ``from_config``
+    _args: dict[str, Any]
 
     model: mujoco.MjModel
     controller: LocalController
@@ -169,32 +195,33 @@ class Robot(Domain):
         rewards[codes == _HAZARD] = self.hazard_reward
         return rewards
 
-    def stop_at_regions(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def stop_at_regions(self, path: np.ndarray) -> Stop:
         """Where each motion ends: its first entry into a region, or its last state.
 
         Args:
             path: (B, K, d) planning states along each motion (K >= 2).
 
         Returns:
-            next_states (B, d) and their Terminal codes (B,). A terminal next state is
-            interpolated between the two substeps whose workspace chord enters the region,
-            and always classifies as that region. An entry whose interpolated state falls
-            outside the region (the chord grazes it where the workspace map bends) is no
-            entry: the search goes on along the rest of the motion.
+            A Stop. A terminal next state is interpolated between the two substeps whose
+            workspace chord enters the region, and always classifies as that region. An
+            entry whose interpolated state falls outside the region (the chord grazes it
+            where the workspace map bends) is no entry: the search goes on along the rest
+            of the motion.
         """
         path = np.asarray(path, dtype=float)
-        next_states, codes, grazed = self._first_entry(path)
+        next_states, codes, segments, grazed = self._first_entry(path)
         for row in np.flatnonzero(grazed >= 0):  # rare: search the rest of that motion
             offset = 0
             segment = int(grazed[row])
             while segment >= 0 and path.shape[1] - (offset + segment + 1) >= 2:
                 offset += segment + 1
-                state, code, graze = self._first_entry(path[row : row + 1, offset:])
+                state, code, seg, graze = self._first_entry(path[row : row + 1, offset:])
                 next_states[row], codes[row], segment = state[0], code[0], int(graze[0])
-        return next_states, codes
+                segments[row] = offset + seg[0] if seg[0] >= 0 else -1
+        return Stop(next_states, codes, segments)
 
-    def _first_entry(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One pass of ``stop_at_regions``: also (B,) the grazed segment, -1 where none."""
+    def _first_entry(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One pass of ``stop_at_regions``: next states, codes, entry segments, grazed segments."""
         regions = self.regions
         points = self.workspace(path)
         # Region i is coded i + 1, so that the check below tests the very region entered.
@@ -214,20 +241,77 @@ class Robot(Domain):
         next_states = np.where(ok[:, None], stop, path[:, -1])
         codes = np.where(ok, kinds[entry.code], 0).astype(np.int8)
         grazed = np.where(hit & ~ok, entry.segment, -1)
-        return next_states, codes, grazed
+        return next_states, codes, np.where(ok, entry.segment, -1), grazed
 
     def extend(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> Transition:
+        """ExtendTowards for a batch (see ``Domain.extend``).
+
+        Next states come back normalised (wrapped angles in [low, high)). An extension is
+        invalid (it never enters the tree) when its motion is not finite, leaves the state
+        space's bounds on a coordinate that does not wrap by more than ``BOUNDS_SLACK``
+        times the step, turns a wrapped one by a full period or more (both signs of a
+        diverged or unstable simulation, which MuJoCo resets with a warning), or moves
+        less than ``min_move``. Next states within the slack are clipped back in.
+        """
         states = np.asarray(states, dtype=float)
         path = self.controller.move(states, np.asarray(targets, dtype=float), rng)
-        next_states, codes = self.stop_at_regions(path)
-        valid = np.all(np.isfinite(path), axis=(1, 2)) & (self.space.distance(states, next_states) >= self.min_move)
+        next_states, codes, _ = self.stop_at_regions(path)
+        finite = np.all(np.isfinite(path), axis=(1, 2))
+        inside = self._motion_in_bounds(states, path)
+        next_states = self.space.normalize(np.clip(next_states, self._low_free, self._high_free))
+        valid = finite & inside & (self.space.distance(states, next_states) >= self.min_move)
         return Transition(next_states, self.reward_of(codes), codes, valid)
+
+    #: how far (in steps) a motion may stray past a bound before the extension is refused
+    BOUNDS_SLACK: ClassVar[float] = 0.01
+
+    def _motion_in_bounds(self, states: np.ndarray, path: np.ndarray) -> np.ndarray:
+        """(B,) whether each motion stays within the bounds (plus slack) of the coordinates
+        that do not wrap, and turns each wrapped one by less than a full period."""
+        slack = self.BOUNDS_SLACK * self.step
+        wrap = np.asarray(self.space.wrap)
+        low, high = np.asarray(self.space.low) - slack, np.asarray(self.space.high) + slack
+        bounded = (path >= low) & (path <= high)
+        turned = np.abs(path - states[:, None, :]) < np.where(wrap, self.space.period, np.inf)
+        return np.all(np.where(wrap, turned, bounded), axis=(1, 2))
+
+    @property
+    def _low_free(self) -> np.ndarray:
+        return np.where(self.space.wrap, -np.inf, self.space.low)
+
+    @property
+    def _high_free(self) -> np.ndarray:
+        return np.where(self.space.wrap, np.inf, self.space.high)
+
+    def config(self) -> dict[str, Any]:
+        """A JSON-able description; ``from_config`` rebuilds the robot from it."""
+        return self.base_config()
+
+    def _record_args(self, arguments: Mapping[str, Any]) -> None:
+        """Keep the constructor's arguments (call first in ``__init__`` with ``locals()``)."""
+        self._args = {k: v for k, v in arguments.items() if k not in ("self", "__class__")}
+
+    @classmethod
+    def from_config(cls: type[RobotT], config: Mapping[str, Any]) -> RobotT:
+        """The robot that ``config()`` described (e.g. read back from a run's metrics.json).
+
+        Raises:
+            ConfigurationError: the config is not this robot's, or was made with a custom
+                LocalController instance (which cannot be rebuilt from JSON).
+        """
+        if config.get("type") != cls.__name__ or "args" not in config:
+            raise ConfigurationError(f"not a {cls.__name__} config (type {config.get('type')!r}, or no 'args')")
+        args = {k: _decode(v) for k, v in config["args"].items()}
+        if not isinstance(args.get("controller", ""), str):
+            raise ConfigurationError("this robot was built with a custom LocalController; rebuild it in Python")
+        return cls(**args)
 
     def base_config(self) -> dict[str, Any]:
         """The config fields every robot shares."""
         return {
             "type": type(self).__name__,
             "robot": self.name,
+            "args": {k: _encode(v) for k, v in self._args.items()},
             "start": self.start.tolist(),
             "bounds": [list(self.space.low), list(self.space.high)],
             "wrap": list(self.space.wrap),
@@ -241,8 +325,38 @@ class Robot(Domain):
         }
 
 
+def _encode(value: Any) -> Any:
+    """A constructor argument as JSON: regions as their dicts, sequences as lists."""
+    if isinstance(value, Region):
+        return {"region": value.to_dict()}
+    if isinstance(value, str | bool | int | float) or value is None:
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return {str(k): _encode(v) for k, v in value.items()}
+    try:
+        return [_encode(v) for v in value]
+    except TypeError:
+        return f"<{type(value).__name__}>"  # e.g. a LocalController instance
+
+
+def _decode(value: Any) -> Any:
+    if isinstance(value, dict) and set(value) == {"region"}:
+        return region_from_dict(value["region"])
+    if isinstance(value, list):
+        return [_decode(v) for v in value]
+    if isinstance(value, str) and value.startswith("<") and value.endswith(">"):
+        raise ConfigurationError(f"a constructor argument was a Python object {value}; rebuild this robot in Python")
+    return value
+
+
 def check_inside(region: Region, what: str, low: Sequence[float], high: Sequence[float], where: str) -> None:
     """Refuse a region that does not lie inside the box low-high."""
     r_lo, r_hi = region.bounds()
     if np.any(r_lo < np.asarray(low) - 1e-9) or np.any(r_hi > np.asarray(high) + 1e-9):
-        raise ConfigurationError(f"{what} {region!r} lies partly outside {where} {tuple(low)}-{tuple(high)}")
+        raise ConfigurationError(
+            f"{what} {region!r} lies partly outside {where} {tuple(low)}-{tuple(high)}; move or shrink it"
+        )

@@ -1,0 +1,326 @@
+"""Headless MP4 videos: the robot replaying its best path in MuJoCo, with the final tree drawn in.
+
+The path is replayed through the robot's own local controller: from the start, one
+extension toward each next node of the path, each starting where the last one ended, and
+stopped where it enters a region, exactly as ``Robot.extend`` does. The frames show the
+MuJoCo model (the robot, its goal, puddles or obstacles) from the robot's camera, with the
+tree's edges drawn into the scene as thin lines coloured by V and the path in red.
+Frames go to an H.264 MP4 through imageio's ffmpeg plugin (imageio-ffmpeg ships ffmpeg).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from rrtpi_mj.errors import ConfigurationError, RenderingError
+
+__all__ = ["Replay", "VideoStats", "make_renderer", "parse_size", "render_video", "replay_path"]
+
+#: seconds a kinematic (physics-free) extension takes in a video
+KINEMATIC_EDGE_SECONDS = 0.1
+#: the length a video aims at when no speed is given, seconds
+TARGET_SECONDS = 15.0
+PATH_RGBA = np.array([0.85, 0.12, 0.10, 1.0], dtype=np.float32)
+
+
+class Replay(NamedTuple):
+    """The best path executed from its start.
+
+    Attributes:
+        states: (T, d) planning states at every substep, wrapped coordinates unwrapped so
+            the motion is continuous.
+        times: (T,) simulated seconds of each state.
+        terminal: the Terminal code the replay ended in (0 if it ended in none).
+        nodes_reached: how many path nodes the replay extended toward.
+        edge_ends: (nodes_reached,) index into ``states`` where each extension ended.
+    """
+
+    states: np.ndarray
+    times: np.ndarray
+    terminal: int
+    nodes_reached: int
+    edge_ends: np.ndarray
+
+
+@dataclass(frozen=True)
+class VideoStats:
+    """What ``render_video`` wrote and how fast."""
+
+    path: Path
+    frames: int
+    width: int
+    height: int
+    fps: int
+    speed: float
+    simulated_seconds: float
+    render_seconds: float
+    terminal: int
+
+    @property
+    def render_fps(self) -> float:
+        """Frames rendered and encoded per wall-clock second."""
+        return self.frames / self.render_seconds if self.render_seconds > 0 else float("inf")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'640x480' -> (640, 480), or a ConfigurationError saying what is expected."""
+    try:
+        w, h = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise ConfigurationError(f"size must look like 640x480, got {text!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096) or w % 2 or h % 2:
+        raise ConfigurationError(f"size must be two even numbers from 16 to 4096 (H.264 needs even), got {text!r}")
+    return w, h
+
+
+def _substep_seconds(domain: Any) -> float | None:
+    controller = domain.controller
+    seconds = getattr(controller, "substep_seconds", None)
+    return float(seconds) if seconds else None
+
+
+def replay_path(domain: Any, path: np.ndarray, rng: np.random.Generator | None = None) -> Replay:
+    """Execute a path of planning states (K, d) with the domain's local controller.
+
+    Each extension starts where the previous one ended (at rest, as every extension does)
+    and moves toward the next node; the replay stops where the motion first enters a
+    terminal region, as the tree's own extension did.
+    """
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or len(path) < 1 or path.shape[1] != domain.space.dim:
+        raise ConfigurationError(f"path must be (K, {domain.space.dim}) states, got shape {path.shape}")
+    rng = np.random.default_rng(0) if rng is None else rng
+    dt = _substep_seconds(domain)
+    space = domain.space
+    states = [path[0]]
+    times = [0.0]
+    current = path[0]
+    terminal = 0
+    reached = 0
+    ends = []
+    for target in path[1:]:
+        motion = domain.controller.move(current[None], target[None], rng)[0]
+        stop = domain.stop_at_regions(motion[None])
+        segment = int(stop.segment[0])
+        if segment >= 0:
+            motion = np.concatenate([motion[: segment + 1], stop.next_states[:1]])
+        step_dt = dt if dt is not None else KINEMATIC_EDGE_SECONDS / (len(motion) - 1)
+        for k, state in enumerate(motion[1:], start=1):
+            # Continue the previous state's unwrapped angle: the short way across the seam.
+            states.append(states[-1] + space.difference(motion[k - 1], state))
+            times.append(times[-1] + step_dt)
+        reached += 1
+        ends.append(len(states) - 1)
+        terminal = int(stop.codes[0])
+        if terminal:
+            break
+        current = space.normalize(motion[-1])
+    return Replay(np.asarray(states), np.asarray(times), terminal, reached, np.asarray(ends, dtype=int))
+
+
+def _select_gl_backend() -> None:
+    """On a Linux machine with no display, make sure MuJoCo renders through EGL.
+
+    ``import rrtpi_mj`` sets MUJOCO_GL=egl when there is no DISPLAY; but if MuJoCo was
+    imported first, it chose GLFW, which cannot open a window here (and a failed GLFW
+    context cannot be recovered from). Switch its context class to EGL before any try.
+    """
+    if not sys.platform.startswith("linux") or os.environ.get("DISPLAY") or os.environ.get("MUJOCO_GL"):
+        return
+    from mujoco.rendering.classic import gl_context
+
+    current = getattr(gl_context, "GLContext", None)
+    if current is not None and current.__module__.startswith("mujoco.glfw"):
+        try:
+            from mujoco import egl
+        except ImportError as exc:
+            raise RenderingError(_gl_help(f"cannot load EGL: {exc}")) from exc
+        gl_context.GLContext = egl.GLContext
+
+
+def _gl_help(cause: str) -> str:
+    backend = os.environ.get("MUJOCO_GL", "(unset)")
+    return (
+        f"MuJoCo could not create an OpenGL context (MUJOCO_GL={backend}): {cause}. Headless machines need "
+        "EGL: set MUJOCO_GL=egl and install the system package libegl1 (Debian/Ubuntu; with Mesa's "
+        "libegl-mesa0 and libgl1-mesa-dri for software rendering), or MUJOCO_GL=osmesa with libosmesa6; "
+        "with a display, MUJOCO_GL=glfw"
+    )
+
+
+def make_renderer(model: Any, width: int, height: int, max_geom: int) -> Any:
+    """A ``mujoco.Renderer`` of the given size, or a RenderingError that says what to install."""
+    import mujoco
+
+    _select_gl_backend()
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    try:
+        return mujoco.Renderer(model, height, width, max_geom=max_geom)
+    except Exception as exc:  # mujoco raises FatalError, ImportError or RuntimeError here
+        raise RenderingError(_gl_help(f"{type(exc).__name__}: {exc}")) from exc
+
+
+def _edge_colours(values: np.ndarray) -> np.ndarray:
+    from matplotlib import colormaps
+
+    values = np.asarray(values, dtype=float)
+    lo, hi = np.nanmin(values), np.nanmax(values)
+    scaled = (values - lo) / (hi - lo) if hi > lo else np.zeros_like(values)
+    return colormaps["viridis"](scaled).astype(np.float32)
+
+
+class _Lines:
+    """Line segments added to a mjvScene after every ``update_scene``."""
+
+    def __init__(self, starts: np.ndarray, ends: np.ndarray, rgba: np.ndarray, width: float) -> None:
+        self.starts = np.ascontiguousarray(starts, dtype=float)
+        self.ends = np.ascontiguousarray(ends, dtype=float)
+        self.rgba = np.ascontiguousarray(rgba, dtype=np.float32)
+        self.width = float(width)
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def add_to(self, scene: Any, count: int | None = None) -> None:
+        """Add the first ``count`` segments (all by default), as many as the scene can hold."""
+        import mujoco
+
+        line = mujoco.mjtGeom.mjGEOM_LINE
+        zero, eye = np.zeros(3), np.eye(3).ravel()
+        n = min(len(self) if count is None else count, scene.maxgeom - scene.ngeom)
+        for i in range(n):
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(geom, line, zero, zero, eye, self.rgba[i])
+            mujoco.mjv_connector(geom, line, self.width, self.starts[i], self.ends[i])
+            scene.ngeom += 1
+
+
+def render_video(
+    domain: Any,
+    path: np.ndarray,
+    out_file: str | Path,
+    *,
+    tree_states: np.ndarray | None = None,
+    tree_parents: np.ndarray | None = None,
+    node_values: np.ndarray | None = None,
+    fps: int = 30,
+    size: tuple[int, int] = (640, 480),
+    speed: float | None = None,
+    progress: bool = True,
+    rng: np.random.Generator | None = None,
+) -> VideoStats:
+    """Render the robot replaying ``path`` to an H.264 MP4.
+
+    Args:
+        domain: a Robot (it has ``model``, ``controller``, ``workspace``, ``qpos_adr``,
+            ``camera`` and ``scene_z``).
+        path: (K, d) planning states of the path, first the start.
+        out_file: the MP4 to write (written to a temporary name, then renamed).
+        tree_states, tree_parents: the tree to draw (optional), its edges coloured by
+            ``node_values`` (V at each node).
+        fps: frames per second of the video.
+        size: (width, height) in pixels, both even.
+        speed: simulated seconds per video second; default: real time, or faster so
+            that the video lasts at most about 15 s.
+        progress: show a tqdm bar (on a terminal only).
+        rng: noise source of the replay (default seeded 0).
+
+    Returns:
+        VideoStats, with the render rate.
+
+    Raises:
+        RenderingError: no OpenGL backend works (the message says what to set or install).
+        ConfigurationError: bad fps, size or speed.
+    """
+    import imageio.v2 as imageio
+    import mujoco
+    from tqdm.auto import tqdm
+
+    if not isinstance(fps, int | np.integer) or not 1 <= fps <= 240:
+        raise ConfigurationError(f"fps must be an integer from 1 to 240, got {fps!r}")
+    width, height = size
+    if width % 2 or height % 2 or min(width, height) < 16:
+        raise ConfigurationError(f"size must be two even numbers >= 16, got {size!r}")
+    out_file = Path(out_file)
+    if out_file.suffix.lower() != ".mp4":
+        raise ConfigurationError(f"the video file must end in .mp4, got {out_file}")
+
+    replay = replay_path(domain, path, rng)
+    duration = float(replay.times[-1])
+    if speed is None:
+        speed = max(1.0, duration / TARGET_SECONDS)
+    if not np.isfinite(speed) or speed <= 0:
+        raise ConfigurationError(f"speed must be a positive number, got {speed!r}")
+    frame_times = np.arange(0.0, duration + 1e-9, speed / fps)
+    if len(frame_times) < 2:
+        frame_times = np.array([0.0, duration])
+    frames = np.column_stack(
+        [np.interp(frame_times, replay.times, replay.states[:, j]) for j in range(domain.space.dim)]
+    )
+
+    z = float(domain.scene_z)
+    lines = []
+    if tree_states is not None and tree_parents is not None and len(tree_states) > 1:
+        tree_states = np.asarray(tree_states, dtype=float)
+        child = np.arange(1, len(tree_states))
+        a = domain.workspace(tree_states[np.asarray(tree_parents)[child]])
+        b = domain.workspace(tree_states[child])
+        colours = (
+            _edge_colours(np.asarray(node_values)[child])
+            if node_values is not None
+            else np.tile(np.array([0.3, 0.45, 0.7, 1.0], dtype=np.float32), (len(child), 1))
+        )
+        level = np.full(len(a), z)
+        lines.append(_Lines(np.column_stack([a, level]), np.column_stack([b, level]), colours, 1.5))
+    # The path drawn so far: the fingertip's (or the mass's) trace through the frames.
+    trace = domain.workspace(frames)
+    trace3 = np.column_stack([trace, np.full(len(trace), z + domain.scene_lift)])
+    trail = _Lines(trace3[:-1], trace3[1:], np.tile(PATH_RGBA, (len(trace3) - 1, 1)), 4.0)
+    trail_counts = np.arange(len(frames))
+
+    model = domain.model
+    data = mujoco.MjData(model)
+    renderer = make_renderer(model, width, height, max_geom=model.ngeom + sum(len(x) for x in lines) + len(trail) + 500)
+    out_file.parent.mkdir(parents=True, exist_ok=True)
+    partial = out_file.with_name(f".{out_file.stem}.partial.mp4")
+    started = time.perf_counter()
+    try:
+        writer = imageio.get_writer(
+            partial,
+            fps=fps,
+            codec="libx264",
+            quality=7,
+            pixelformat="yuv420p",
+            macro_block_size=2,
+            ffmpeg_log_level="error",
+        )
+        try:
+            bar = tqdm(frames, unit="frame", disable=None if progress else True, desc="rendering")
+            for state, trail_count in zip(bar, trail_counts, strict=True):
+                data.qpos[domain.qpos_adr] = state
+                mujoco.mj_forward(model, data)
+                renderer.update_scene(data, camera=domain.camera)
+                scene = renderer.scene
+                scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2.5x faster in software GL
+                for group in lines:
+                    group.add_to(scene)
+                trail.add_to(scene, int(trail_count))
+                writer.append_data(renderer.render())
+        finally:
+            writer.close()
+        os.replace(partial, out_file)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    finally:
+        renderer.close()
+    seconds = time.perf_counter() - started
+    return VideoStats(out_file, len(frames), width, height, fps, float(speed), duration, seconds, replay.terminal)
