@@ -189,8 +189,45 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="the output directory of `rrtpi-mj run`")
     _add_video_options(render)
     render.add_argument("--out", type=Path, default=None, help="the MP4 to write (default RUN_DIR/video.mp4)")
+    render.add_argument("--strip", type=Path, default=None, help="also write a PNG of 4 frames side by side")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    figures = commands.add_parser(
+        "figures",
+        help="compute and draw the paper's figures (puddle world) and the reacher's",
+        description="Figure 1 (an RRT), Figure 2 (the first RRST and its V), Figure 3 (best paths after "
+        "1 x 15000 and 5 x 3000 samples) and the reacher's V and workspace, each computed from the seed.",
+    )
+    figures.add_argument("--out", type=Path, default=Path("docs/figures"), help="directory (default docs/figures)")
+    figures.add_argument("--seed", type=_non_negative_int, default=0, help="seed of every run (default 0)")
+    figures.add_argument(
+        "--controller",
+        choices=("kinematic", "pd"),
+        default="kinematic",
+        help="the puddle world's local controller (default kinematic, the paper's)",
+    )
+    figures.add_argument("--quick", action="store_true", help="a tenth of the samples: a fast preview")
     return parser
+
+
+def _figures(args: argparse.Namespace) -> int:
+    from rrtpi_mj.viz.figures import FigureSpec, write_figures
+
+    spec = FigureSpec(seed=args.seed, controller=args.controller)
+    if args.quick:
+        spec = FigureSpec(
+            rrt_nodes=300,
+            rrst_samples=300,
+            long_samples=1500,
+            short_samples=300,
+            reacher_samples=300,
+            particles=2000,
+            seed=args.seed,
+            controller=args.controller,
+        )
+    started = time.perf_counter()
+    write_figures(args.out, spec, report=lambda path: print(f"wrote {path} ({time.perf_counter() - started:.1f} s)"))
+    return 0
 
 
 def _add_video_options(parser: argparse.ArgumentParser) -> None:
@@ -204,7 +241,9 @@ def _add_video_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _render(run_dir: Path, out: Path | None, fps: int, size: str, speed: float | None, quiet: bool) -> int:
+def _render(
+    run_dir: Path, out: Path | None, fps: int, size: str, speed: float | None, quiet: bool, strip: Path | None = None
+) -> int:
     import numpy as np
 
     from rrtpi_mj.run_directory import load_run
@@ -226,6 +265,7 @@ def _render(run_dir: Path, out: Path | None, fps: int, size: str, speed: float |
         speed=speed,
         progress=not quiet,
         rng=np.random.default_rng(seed),
+        strip=strip,
     )
     ended = {0: "ends in no terminal region", 1: "ends in the goal", 2: "ends in a hazard"}[stats.terminal]
     print(
@@ -332,8 +372,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run_robot(args, argv)
+        if args.command == "figures":
+            return _figures(args)
         if args.command == "render":
-            return _render(args.run_dir, args.out, args.fps, args.size, args.speed, args.quiet)
+            return _render(args.run_dir, args.out, args.fps, args.size, args.speed, args.quiet, args.strip)
     except RRTPIError as exc:
         print(f"rrtpi-mj: error: {exc}", file=sys.stderr)
         return 2

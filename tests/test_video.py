@@ -179,3 +179,25 @@ def test_run_with_video_writes_it(tmp_path, capsys):
     assert (out / "video.mp4").stat().st_size > 1000
     assert "rendered at" in capsys.readouterr().out
     assert video.TARGET_SECONDS > 0
+
+
+def test_strip_of_frames(tmp_path, puddle_run):
+    from PIL import Image
+
+    strip = tmp_path / "strip.png"
+    stats = render_video(
+        puddle_run.domain,
+        puddle_run.best_path(),
+        tmp_path / "v.mp4",
+        size=(160, 120),
+        fps=10,
+        strip=strip,
+        progress=False,
+    )
+    frames = decode(tmp_path / "v.mp4")
+    with Image.open(strip) as image:
+        assert image.size == (4 * 160, 120)
+        pixels = np.asarray(image.convert("RGB"))
+    # The strip's first panel is the video's first frame (up to H.264's loss).
+    assert np.abs(pixels[:, :160].astype(int) - frames[0]).mean() < 6
+    assert stats.frames == len(frames)

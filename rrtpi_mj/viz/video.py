@@ -172,8 +172,9 @@ def _edge_colours(values: np.ndarray) -> np.ndarray:
     from matplotlib import colormaps
 
     values = np.asarray(values, dtype=float)
-    lo, hi = np.nanmin(values), np.nanmax(values)
-    scaled = (values - lo) / (hi - lo) if hi > lo else np.zeros_like(values)
+    # Percentiles, not the extremes: a few goal-side nodes near +100 would leave the rest one colour.
+    lo, hi = np.nanpercentile(values, [2, 98])
+    scaled = np.clip((values - lo) / (hi - lo), 0, 1) if hi > lo else np.zeros_like(values)
     return colormaps["viridis"](scaled).astype(np.float32)
 
 
@@ -216,6 +217,8 @@ def render_video(
     speed: float | None = None,
     progress: bool = True,
     rng: np.random.Generator | None = None,
+    strip: str | Path | None = None,
+    strip_frames: int = 4,
 ) -> VideoStats:
     """Render the robot replaying ``path`` to an H.264 MP4.
 
@@ -232,6 +235,7 @@ def render_video(
             that the video lasts at most about 15 s.
         progress: show a tqdm bar (on a terminal only).
         rng: noise source of the replay (default seeded 0).
+        strip: also write a PNG of ``strip_frames`` frames side by side (first to last).
 
     Returns:
         VideoStats, with the render rate.
@@ -285,6 +289,8 @@ def render_video(
     trace3 = np.column_stack([trace, np.full(len(trace), z + domain.scene_lift)])
     trail = _Lines(trace3[:-1], trace3[1:], np.tile(PATH_RGBA, (len(trace3) - 1, 1)), 4.0)
     trail_counts = np.arange(len(frames))
+    keep = set(np.linspace(0, len(frames) - 1, max(1, strip_frames)).round().astype(int).tolist()) if strip else set()
+    kept: list[np.ndarray] = []
 
     model = domain.model
     data = mujoco.MjData(model)
@@ -304,7 +310,7 @@ def render_video(
         )
         try:
             bar = tqdm(frames, unit="frame", disable=None if progress else True, desc="rendering")
-            for state, trail_count in zip(bar, trail_counts, strict=True):
+            for index, (state, trail_count) in enumerate(zip(bar, trail_counts, strict=True)):
                 data.qpos[domain.qpos_adr] = state
                 mujoco.mj_forward(model, data)
                 renderer.update_scene(data, camera=domain.camera)
@@ -313,10 +319,17 @@ def render_video(
                 for group in lines:
                     group.add_to(scene)
                 trail.add_to(scene, int(trail_count))
-                writer.append_data(renderer.render())
+                pixels = renderer.render()
+                writer.append_data(pixels)
+                if index in keep:
+                    kept.append(pixels.copy())
         finally:
             writer.close()
         os.replace(partial, out_file)
+        if strip is not None and kept:
+            from PIL import Image
+
+            Image.fromarray(np.concatenate(kept, axis=1)).save(strip, optimize=True)
     except BaseException:
         partial.unlink(missing_ok=True)
         raise

@@ -1,0 +1,70 @@
+"""FreeSpace: an empty box with the paper's kinematic step and no terminal states (an RRT's world)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from rrtpi_mj.controllers.kinematic import KinematicController
+from rrtpi_mj.domains.base import Domain, StateSpace, Terminal, Transition
+from rrtpi_mj.errors import ConfigurationError
+
+__all__ = ["FreeSpace"]
+
+
+class FreeSpace(Domain):
+    """A point moving by straight steps of at most ``step`` in an empty box; nothing is terminal.
+
+    With a uniform g, ConstructRRST in FreeSpace is a plain RRT (the paper's Figure 1).
+
+    Args:
+        low, high: the box's corners.
+        start: the root, strictly inside the box.
+        step: the largest step.
+        gamma: the discount (rewards are -1 per transition).
+    """
+
+    def __init__(
+        self,
+        low: Sequence[float] = (0.0, 0.0),
+        high: Sequence[float] = (100.0, 100.0),
+        start: Sequence[float] = (50.0, 50.0),
+        *,
+        step: float = 1.0,
+        gamma: float = 0.9,
+    ) -> None:
+        self.space = StateSpace(tuple(low), tuple(high))
+        start_arr = np.asarray(start, dtype=float)
+        if start_arr.shape != (self.space.dim,) or not np.all(
+            (start_arr > np.asarray(self.space.low)) & (start_arr < np.asarray(self.space.high))
+        ):
+            raise ConfigurationError(f"start {start!r} must lie strictly inside {self.space.low}-{self.space.high}")
+        if not 0 <= gamma < 1:
+            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        self.start = start_arr
+        self.gamma = float(gamma)
+        self.controller = KinematicController(self.space, step)
+        self.step = self.controller.step
+        self.min_move = 1e-3 * self.step
+        self.state_names = tuple(f"x{i}" for i in range(self.space.dim)) if self.space.dim != 2 else ("x", "y")
+
+    def extend(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> Transition:
+        states = np.asarray(states, dtype=float)
+        ends = self.controller.move(states, np.asarray(targets, dtype=float), rng)[:, -1]
+        n = len(states)
+        valid = self.space.distance(states, ends) >= self.min_move
+        return Transition(ends, np.full(n, -1.0), np.zeros(n, dtype=np.int8), valid)
+
+    def classify(self, states: np.ndarray) -> np.ndarray:
+        return np.full(len(np.asarray(states).reshape(-1, self.space.dim)), Terminal.NONE, dtype=np.int8)
+
+    def config(self) -> dict[str, Any]:
+        return {
+            "type": "FreeSpace",
+            "low": list(self.space.low),
+            "high": list(self.space.high),
+            "start": self.start.tolist(),
+            "step": self.step,
+        }
