@@ -8,6 +8,7 @@ import imageio.v3 as iio
 import mujoco
 import numpy as np
 import pytest
+from conftest import small_world
 
 from rrtpi_mj import RRTPI, cli
 from rrtpi_mj.domains import Disc, PuddleWorld, Reacher, Terminal
@@ -15,7 +16,6 @@ from rrtpi_mj.errors import ConfigurationError, RenderingError, RunDirectoryErro
 from rrtpi_mj.run_directory import load_run, write_run
 from rrtpi_mj.viz import video
 from rrtpi_mj.viz.video import parse_size, render_video, replay_path
-from tests.conftest import small_world
 
 
 @pytest.fixture(scope="module")
