@@ -13,6 +13,7 @@ from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.particles import ParticlePdf
+from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, construct_rrst
 from rrtpi_mj.validation import finite_float, positive_int
 
@@ -157,6 +158,32 @@ class Result:
         i = self._iteration(iteration)
         tree = self.trees[i]
         return best_leaf(tree, self.values[i](tree.states), rule or self.rule, self.domain.space)
+
+    def policy(self, iteration: int = -1, **options: Any) -> GreedyPolicy:
+        """The closed-loop greedy policy on V of an iteration (default the last).
+
+        ``options`` go to ``rrtpi_mj.policy.GreedyPolicy`` (candidates, radius, max_steps, ...).
+        """
+        i = self._iteration(iteration)
+        options.setdefault("gamma", self.config.get("gamma", self.domain.gamma))
+        options.setdefault("mask_terminal", self.config.get("mask_terminal", True))
+        return GreedyPolicy(self.domain, self.values[i], **options)
+
+    def rollout(
+        self, start: np.ndarray | None = None, noise_std: float = 0.0, seed: int = 0, **options: Any
+    ) -> Rollout:
+        """Run ``policy()`` from ``start`` (default the domain's) in the generative model.
+
+        Args:
+            start: the first state.
+            noise_std: actuator noise of the rollout's transitions (a Robot's controller
+                noise, e.g. the pd servo's setpoint noise); 0 is the run's own model.
+            seed: the rollout's randomness (noise and tie-breaks).
+            options: for ``policy()``.
+        """
+        policy = self.policy(**options)
+        policy.domain = noisy_domain(self.domain, noise_std)
+        return policy.rollout(start, np.random.default_rng(seed))
 
     def best_path(self, rule: str | None = None, iteration: int = -1) -> np.ndarray:
         """(K, d) the tree path from the root (the start) to the best node: the paper's trajectory."""

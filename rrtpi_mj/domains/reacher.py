@@ -227,6 +227,11 @@ class Reacher(Robot):
         servo = PDController(self.model, self.space, PD_STEP, qpos_adr, horizon=horizon)
         return MinkIKController(self.model, FINGER, "body", servo, step, noise_std=noise), "mink"
 
+    @property
+    def policy_radius(self) -> float:
+        """Joint-space radius of the policy's candidates: the pd step (mink's step is in metres)."""
+        return self.step if self.controller_name == "pd" else PD_STEP
+
     # -- kinematics ---------------------------------------------------------------------------
 
     def arm_points(self, states: np.ndarray) -> np.ndarray:

@@ -287,6 +287,25 @@ class Robot(Domain):
         """A JSON-able description; ``from_config`` rebuilds the robot from it."""
         return self.base_config()
 
+    def with_options(self: RobotT, **overrides: Any) -> RobotT:
+        """A new robot with the same constructor arguments except ``overrides`` (e.g. noise_std).
+
+        Raises:
+            ConfigurationError: an unknown option, or one the controller cannot take.
+        """
+        known = set(self._args)
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ConfigurationError(
+                f"unknown {type(self).__name__} option(s) {unknown}; the options are {sorted(known)}"
+            )
+        return type(self)(**{**self._args, **overrides})
+
+    @property
+    def policy_radius(self) -> float:
+        """How far from a state the closed-loop policy's candidate targets lie (state units)."""
+        return self.step
+
     def _record_args(self, arguments: Mapping[str, Any]) -> None:
         """Keep the constructor's arguments (call first in ``__init__`` with ``locals()``)."""
         self._args = {k: v for k, v in arguments.items() if k not in ("self", "__class__")}

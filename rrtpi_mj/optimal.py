@@ -1,0 +1,224 @@
+"""The exact reference: the shortest puddle-free path of a point from a start to a goal region.
+
+A visibility graph over the obstacles' vertices, searched with Dijkstra. Boxes are polygons,
+so with only boxes the result is exact. A Disc or a Capsule is replaced twice: by an
+inscribed polygon (inside the region: the shortest path around it is no longer than the
+true one) and by a circumscribed polygon (containing the region: the path around it is
+feasible, so no shorter than the true one). The true optimum lies between the two lengths;
+``OptimalPath.length`` is the feasible one and ``error_bound`` their difference, which
+shrinks as 1/segments^2.
+
+Regions are open sets, as everywhere in the project: a path may touch and run along a
+puddle's boundary. The path stays inside the state space's box. The goal is reached when the
+path touches its boundary (the infimum over paths that enter it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import ConvexHull
+
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.regions import Box, Capsule, Disc, Region
+
+__all__ = ["OptimalPath", "closest_point", "optimal_path", "polygon", "shortest_path"]
+
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class OptimalPath:
+    """The shortest path, with a bound on its error.
+
+    Attributes:
+        path: (K, 2) a feasible path from the start to the goal's boundary, around the
+            circumscribed polygons (the exact shortest path when every obstacle is a Box).
+        length: its length, an upper bound on the optimum.
+        lower_bound: the shortest path's length around the inscribed polygons, a lower bound.
+        exact: whether every obstacle is a Box (then lower_bound == length).
+    """
+
+    path: np.ndarray
+    length: float
+    lower_bound: float
+    exact: bool
+
+    @property
+    def error_bound(self) -> float:
+        """The optimum lies in [length - error_bound, length]."""
+        return self.length - self.lower_bound
+
+
+def polygon(region: Region, segments: int = 128, *, outer: bool) -> np.ndarray:
+    """(M, 2) counter-clockwise vertices of a convex polygon inside (``outer=False``) or
+    containing (``outer=True``) the region; a Box is its own polygon."""
+    if isinstance(region, Box):
+        (x0, y0), (x1, y1) = region.lo, region.hi
+        return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+    if isinstance(region, Disc):
+        centres, radius = [np.asarray(region.center, dtype=float)], region.radius
+    elif isinstance(region, Capsule):
+        centres, radius = [np.asarray(region.a, dtype=float), np.asarray(region.b, dtype=float)], region.radius
+    else:  # pragma: no cover - the Region family is closed
+        raise ConfigurationError(f"no polygon for {region!r}")
+    if segments < 8:
+        raise ConfigurationError(f"segments must be >= 8, got {segments}")
+    angles = 2 * math.pi * np.arange(segments) / segments
+    scale = radius / math.cos(math.pi / segments) if outer else radius
+    ring = scale * np.column_stack([np.cos(angles), np.sin(angles)])
+    points = np.concatenate([c + ring for c in centres])
+    if len(centres) == 1:
+        return points
+    hull = ConvexHull(points)
+    return points[hull.vertices]  # counter-clockwise for 2-D hulls
+
+
+def _inside_interval(p: np.ndarray, q: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For segments p->q (N, 2), the parameter interval (t0, t1) inside the open polygon."""
+    a = poly
+    e = np.roll(poly, -1, axis=0) - poly  # (M, 2) edges, CCW: inside is to the left
+    d = q - p
+    # inside edge i: cross(e_i, x - a_i) > 0, with x = p + t d: c0 + t c1 > 0
+    c0 = e[None, :, 0] * (p[:, None, 1] - a[None, :, 1]) - e[None, :, 1] * (p[:, None, 0] - a[None, :, 0])
+    c1 = e[None, :, 0] * d[:, None, 1] - e[None, :, 1] * d[:, None, 0]
+    t0 = np.zeros(len(p))
+    t1 = np.ones(len(p))
+    moving = np.abs(c1) > 1e-15
+    ratio = np.where(moving, -c0 / np.where(moving, c1, 1.0), 0.0)
+    t0 = np.maximum(t0, np.max(np.where(moving & (c1 > 0), ratio, -np.inf), axis=1))
+    t1 = np.minimum(t1, np.min(np.where(moving & (c1 < 0), ratio, np.inf), axis=1))
+    # A constraint the segment runs parallel to: inside throughout, or never.
+    never = np.any(~moving & (c0 <= _EPS * np.linalg.norm(e, axis=1)[None, :]), axis=1)
+    t1 = np.where(never, t0, t1)
+    return t0, t1
+
+
+def _blocked(p: np.ndarray, q: np.ndarray, polygons: Sequence[np.ndarray]) -> np.ndarray:
+    """(N,) whether each segment p->q passes through the interior of any polygon."""
+    blocked = np.zeros(len(p), dtype=bool)
+    length = np.linalg.norm(q - p, axis=1)
+    for poly in polygons:
+        t0, t1 = _inside_interval(p, q, poly)
+        blocked |= (t1 - t0) * length > _EPS * (1.0 + length)
+    return blocked
+
+
+def _strictly_inside(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    e = np.roll(poly, -1, axis=0) - poly
+    cross = e[None, :, 0] * (points[:, None, 1] - poly[None, :, 1]) - e[None, :, 1] * (
+        points[:, None, 0] - poly[None, :, 0]
+    )
+    return np.all(cross > _EPS * np.linalg.norm(e, axis=1)[None, :], axis=1)
+
+
+def closest_point(region: Region, points: np.ndarray) -> np.ndarray:
+    """(N, 2) the point of the region's closure nearest each point (outside points: its boundary)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    if isinstance(region, Box):
+        return np.clip(points, region.lo, region.hi)
+    if isinstance(region, Disc):
+        centre = np.asarray(region.center, dtype=float)
+        axis_a, axis_b = centre, centre
+    elif isinstance(region, Capsule):
+        axis_a, axis_b = np.asarray(region.a, dtype=float), np.asarray(region.b, dtype=float)
+    else:  # pragma: no cover
+        raise ConfigurationError(f"no closest point for {region!r}")
+    d = axis_b - axis_a
+    denom = float(d @ d)
+    t = np.clip(((points - axis_a) @ d) / denom, 0, 1) if denom > 0 else np.zeros(len(points))
+    foot = axis_a + t[:, None] * d
+    offset = points - foot
+    dist = np.linalg.norm(offset, axis=1, keepdims=True)
+    direction = np.where(dist > 0, offset / np.where(dist > 0, dist, 1.0), 0.0)
+    return np.where(dist > region.radius, foot + region.radius * direction, points)
+
+
+def _solve(
+    start: np.ndarray, goal: Region, polygons: list[np.ndarray], low: np.ndarray, high: np.ndarray
+) -> tuple[float, np.ndarray]:
+    vertices = [start[None]]
+    for i, poly in enumerate(polygons):
+        keep = np.all((poly >= low - _EPS) & (poly <= high + _EPS), axis=1)
+        for j, other in enumerate(polygons):
+            if j != i:
+                keep &= ~_strictly_inside(poly, other)
+        vertices.append(poly[keep])
+    nodes = np.concatenate(vertices)
+    n = len(nodes)
+    rows, cols = np.triu_indices(n, k=1)
+    free = ~_blocked(nodes[rows], nodes[cols], polygons)
+    weights = np.zeros((n + 1, n + 1))
+    lengths = np.linalg.norm(nodes[cols] - nodes[rows], axis=1)
+    weights[rows[free], cols[free]] = np.maximum(lengths[free], 1e-300)  # 0 means "no edge" to scipy
+    weights[cols[free], rows[free]] = weights[rows[free], cols[free]]
+    # The goal: a sink reached from each node by the straight leg to its nearest goal point.
+    feet = closest_point(goal, nodes)
+    leg_free = ~_blocked(nodes, feet, polygons)
+    weights[np.arange(n)[leg_free], n] = np.maximum(np.linalg.norm(feet - nodes, axis=1)[leg_free], 1e-300)
+    dist, pred = dijkstra(weights, directed=True, indices=0, return_predecessors=True)
+    if not np.isfinite(dist[n]):
+        raise ConfigurationError("the goal cannot be reached without crossing a puddle")
+    route = [n]
+    while route[-1] != 0:
+        route.append(int(pred[route[-1]]))
+    route.reverse()
+    path = np.concatenate([nodes[route[:-1]], feet[route[-2]][None]])
+    return float(dist[n]), path
+
+
+def shortest_path(
+    start: Sequence[float],
+    goal: Region,
+    obstacles: Sequence[Region],
+    bounds: tuple[Sequence[float], Sequence[float]] = ((0.0, 0.0), (100.0, 100.0)),
+    *,
+    segments: int = 128,
+) -> OptimalPath:
+    """The shortest path from ``start`` to ``goal`` that stays out of the (open) obstacles.
+
+    Args:
+        start: (x, y), outside every obstacle.
+        goal: the goal region (its nearest point from each graph vertex ends the path).
+        obstacles: Box, Disc and Capsule regions; they may overlap.
+        bounds: the box the path must stay in.
+        segments: vertices per circle of the round regions' polygons.
+
+    Raises:
+        ConfigurationError: the start is inside an obstacle, or no path exists.
+    """
+    start_arr = np.asarray(start, dtype=float)
+    low, high = np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float)
+    for region in obstacles:
+        if region.contains(start_arr[None])[0]:
+            raise ConfigurationError(f"the start {tuple(start_arr)} lies inside {region!r}")
+    if goal.contains(start_arr[None])[0]:
+        return OptimalPath(start_arr[None], 0.0, 0.0, True)
+    exact = all(isinstance(r, Box) for r in obstacles)
+    upper, path = _solve(start_arr, goal, [polygon(r, segments, outer=True) for r in obstacles], low, high)
+    lower = (
+        upper
+        if exact
+        else _solve(start_arr, goal, [polygon(r, segments, outer=False) for r in obstacles], low, high)[0]
+    )
+    return OptimalPath(path, upper, min(lower, upper), exact)
+
+
+def optimal_path(domain: Any, *, segments: int = 128) -> OptimalPath:
+    """The shortest path of a point-robot domain (e.g. PuddleWorld): its start, goal, hazards, bounds.
+
+    Raises:
+        ConfigurationError: the domain's state is not a point in the plane of its regions.
+    """
+    if getattr(domain, "workspace_names", ()) or domain.space.dim != 2 or any(domain.space.wrap):
+        raise ConfigurationError(
+            f"optimal_path needs a point robot whose planar state is its workspace; {type(domain).__name__} is not"
+        )
+    return shortest_path(
+        domain.start, domain.goal, domain.hazards, (domain.space.low, domain.space.high), segments=segments
+    )

@@ -1,0 +1,171 @@
+"""The closed-loop policy from V: greedy one-step lookahead through the domain's own controller.
+
+From a state s the policy tries K candidate extensions with ``domain.extend`` (the same local
+controller, and so the same physics, that grew the trees): toward K targets evenly spaced on
+a circle (a sphere, for d > 2) of radius ``radius`` around s. It takes the extension with the
+highest r + gamma V(s') (V(s') = 0 at a terminal s', as FPE's targets), breaking exact ties at
+random, and repeats from s' until a terminal state or ``max_steps``. This is the policy a user
+deploys; the tree path (``Result.best_path``) is the paper's metric.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rrtpi_mj.domains.base import Domain, Terminal
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.fpe import ValueFunction
+from rrtpi_mj.validation import positive_int
+
+__all__ = ["GreedyPolicy", "Rollout"]
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One execution of a policy in the generative model.
+
+    Attributes:
+        path: (K, d) the states visited, first the start (wrapped coordinates normalised).
+        rewards: (K - 1,) the reward of each transition.
+        terminal: the Terminal code of the last state (0: the step cap, or no valid move).
+        stopped: "terminal", "cap" (max_steps) or "stuck" (no candidate could move).
+        length: the path's length in the state space (wrapped coordinates the short way).
+        discounted_return: sum of gamma^t r_t.
+    """
+
+    path: np.ndarray
+    rewards: np.ndarray
+    terminal: int
+    stopped: str
+    length: float
+    discounted_return: float
+
+    @property
+    def reached_goal(self) -> bool:
+        return self.terminal == Terminal.GOAL
+
+    @property
+    def steps(self) -> int:
+        return len(self.rewards)
+
+
+class GreedyPolicy:
+    """Greedy one-step lookahead on V through the domain's local controller.
+
+    Args:
+        domain: the generative model.
+        value: V, e.g. ``result.values[-1]``.
+        gamma: the discount (default the domain's).
+        candidates: K, the extensions tried per step (>= 2).
+        radius: distance of the candidate targets from the state (default the domain's
+            ``policy_radius``, or its ``step``).
+        max_steps: the cap on transitions per rollout (default: 4 times the state space's
+            diagonal over the radius).
+        mask_terminal: V(s') = 0 at terminal s' (as in FPE's default).
+    """
+
+    def __init__(
+        self,
+        domain: Domain,
+        value: ValueFunction,
+        *,
+        gamma: float | None = None,
+        candidates: int = 16,
+        radius: float | None = None,
+        max_steps: int | None = None,
+        mask_terminal: bool = True,
+    ) -> None:
+        self.domain = domain
+        self.value = value
+        self.gamma = float(domain.gamma if gamma is None else gamma)
+        if not 0 <= self.gamma < 1:
+            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        self.candidates = positive_int(candidates, "candidates")
+        if self.candidates < 2:
+            raise ConfigurationError(f"candidates must be >= 2, got {candidates!r}")
+        default_radius = getattr(domain, "policy_radius", None) or getattr(domain, "step", None)
+        radius = default_radius if radius is None else radius
+        if radius is None or not np.isfinite(radius) or radius <= 0:
+            raise ConfigurationError(f"radius must be a positive number, got {radius!r}")
+        self.radius = float(radius)
+        space = domain.space
+        span = np.where(space.wrap, space.period / 2, np.asarray(space.high) - np.asarray(space.low))
+        default_cap = int(math.ceil(4 * float(np.linalg.norm(span)) / self.radius))
+        self.max_steps = positive_int(default_cap if max_steps is None else max_steps, "max_steps")
+        self.mask_terminal = bool(mask_terminal)
+        d = space.dim
+        if d == 2:
+            angles = 2 * math.pi * np.arange(self.candidates) / self.candidates
+            self._directions: np.ndarray | None = np.column_stack([np.cos(angles), np.sin(angles)])
+        else:
+            self._directions = None  # random directions each step
+        self._low = np.where(space.wrap, -np.inf, space.low)
+        self._high = np.where(space.wrap, np.inf, space.high)
+
+    def targets(self, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """(K, d) the candidate targets around ``state`` (kept inside non-wrapped bounds)."""
+        if self._directions is not None:
+            directions = self._directions
+        else:
+            directions = rng.normal(size=(self.candidates, self.domain.space.dim))
+            directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        return np.clip(state + self.radius * directions, self._low, self._high)
+
+    def step(self, state: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float, int] | None:
+        """One greedy transition from ``state``: (next state, reward, Terminal code), or None if stuck."""
+        state = np.asarray(state, dtype=float)
+        targets = self.targets(state, rng)
+        out = self.domain.extend(np.tile(state, (len(targets), 1)), targets, rng)
+        if not out.valid.any():
+            return None
+        v_next = self.value(out.next_states)
+        if self.mask_terminal:
+            v_next = np.where(out.terminal != 0, 0.0, v_next)
+        score = np.where(out.valid, out.rewards + self.gamma * v_next, -np.inf)
+        best = np.flatnonzero(score >= score.max() - 1e-12)
+        k = int(best[0] if len(best) == 1 else rng.choice(best))
+        next_state = self.domain.space.normalize(out.next_states[k])
+        return next_state, float(out.rewards[k]), int(out.terminal[k])
+
+    def rollout(self, start: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Rollout:
+        """Run the policy from ``start`` (default the domain's) until terminal, stuck or the cap."""
+        rng = np.random.default_rng(0) if rng is None else rng
+        space = self.domain.space
+        state = np.asarray(self.domain.start if start is None else start, dtype=float)
+        if state.shape != (space.dim,) or not np.all(np.isfinite(state)):
+            raise ConfigurationError(f"start must be {space.dim} finite numbers, got {start!r}")
+        state = space.normalize(state)
+        code = int(self.domain.classify(state[None])[0])
+        states: list[np.ndarray] = [state]
+        rewards: list[float] = []
+        stopped = "terminal" if code else "cap"
+        while not code and len(rewards) < self.max_steps:
+            outcome = self.step(state, rng)
+            if outcome is None:
+                stopped = "stuck"
+                break
+            state, reward, code = outcome
+            states.append(state)
+            rewards.append(reward)
+            if code:
+                stopped = "terminal"
+        path = np.asarray(states)
+        r = np.asarray(rewards, dtype=float)
+        discounted = float(np.sum(r * self.gamma ** np.arange(len(r)))) if len(r) else 0.0
+        return Rollout(path, r, code, stopped, space.path_length(path), discounted)
+
+
+def noisy_domain(domain: Any, noise_std: float) -> Any:
+    """The domain with actuator noise ``noise_std`` (a Robot's ``with_options``), or a clear error."""
+    if not noise_std:
+        return domain
+    if not np.isfinite(noise_std) or noise_std < 0:
+        raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
+    with_options = getattr(domain, "with_options", None)
+    if with_options is None:
+        raise ConfigurationError(f"{type(domain).__name__} cannot add actuator noise; pass noise_std=0")
+    return with_options(noise_std=float(noise_std))

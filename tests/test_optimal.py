@@ -1,0 +1,109 @@
+"""The shortest puddle-free path, against hand-computed and analytic lengths."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rrtpi_mj.domains import Box, Capsule, Disc, PuddleWorld, Reacher
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.optimal import closest_point, optimal_path, polygon, shortest_path
+
+
+def length(path: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def test_paper_preset_optimum_goes_round_the_puddle_corner():
+    best = optimal_path(PuddleWorld.preset("paper", controller="kinematic"))
+    # (10,10) -> the corner (50,60) -> the goal's corner (90,90): sqrt(40^2 + 50^2) + 50.
+    assert best.exact and best.error_bound == 0
+    assert best.length == pytest.approx(math.hypot(40, 50) + 50, abs=1e-9)
+    assert round(best.length, 2) == 114.03
+    np.testing.assert_allclose(best.path, [[10, 10], [50, 60], [90, 90]])
+    assert length(best.path) == pytest.approx(best.length)
+
+
+def test_no_obstacle_is_the_straight_line_to_the_nearest_goal_point():
+    best = shortest_path((10, 10), Box((90, 90), (100, 100)), [])
+    assert best.length == pytest.approx(math.hypot(80, 80))
+    best = shortest_path((10, 95), Box((90, 90), (100, 100)), [])
+    assert best.length == pytest.approx(80.0)
+
+
+def test_box_detour_by_hand():
+    # Around the top or the bottom of the wall: (10,50) -> (40,80) -> (60,80) -> (90,55).
+    best = shortest_path((10, 50), Box((90, 45), (100, 55)), [Box((40, 20), (60, 80))])
+    assert best.length == pytest.approx(math.hypot(30, 30) + 20 + math.hypot(30, 25))
+    assert best.exact
+
+
+def test_two_boxes_and_a_gap():
+    # A gap of width 10 between two boxes: the straight line through it is free.
+    walls = [Box((40, 0), (60, 45)), Box((40, 55), (60, 100))]
+    best = shortest_path((10, 50), Box((90, 45), (100, 55)), walls)
+    assert best.length == pytest.approx(80.0)
+    # Touching the walls is allowed (open sets): a gap of width 0 along y = 50 is a path.
+    best = shortest_path((10, 50), Box((90, 45), (100, 55)), [Box((40, 0), (60, 50)), Box((40, 50), (60, 100))])
+    assert best.length == pytest.approx(80.0)
+
+
+def test_disc_is_bracketed_around_the_analytic_length():
+    # Start and goal 30 from a radius-10 disc's centre on opposite sides: two tangents and an arc.
+    d, r = 30.0, 10.0
+    analytic = 2 * math.sqrt(d * d - r * r) + r * (math.pi - 2 * math.acos(r / d))
+    goal = Box((80, 50 - 1e-6), (80 + 1e-6, 50 + 1e-6))
+    gaps = []
+    for segments in (32, 128):
+        best = shortest_path((20, 50), goal, [Disc((50, 50), r)], segments=segments)
+        assert best.lower_bound - 1e-5 <= analytic <= best.length + 1e-9
+        assert not best.exact
+        gaps.append(best.error_bound)
+    assert gaps[1] < gaps[0] / 8, "the bound shrinks as 1/segments^2"
+    assert gaps[1] < 3e-3
+
+
+def test_capsule_detour_against_tangent_geometry():
+    # A vertical stadium between start and goal: tangents to an end circle and an arc (top
+    # or bottom: the same by symmetry).
+    cap = Capsule((50, 30), (50, 70), 10)
+    best = shortest_path((20, 50), Box((80, 50 - 1e-6), (80 + 1e-6, 50 + 1e-6)), [cap])
+    centre, r, p = np.array([50.0, 70.0]), 10.0, np.array([20.0, 50.0])
+    d = float(np.linalg.norm(p - centre))
+    phi = math.atan2(*(p - centre)[::-1]) % (2 * math.pi)
+    tangent_angle = phi - math.acos(r / d)  # the upper tangent point, going round the top
+    arc = 2 * (tangent_angle - math.pi / 2)
+    analytic = 2 * math.sqrt(d * d - r * r) + r * arc
+    assert best.lower_bound - 1e-5 <= analytic <= best.length + 1e-9
+    assert best.error_bound < 1e-2
+
+
+def test_classic_preset_is_longer_than_the_straight_line_and_feasible():
+    world = PuddleWorld.preset("classic", controller="kinematic")
+    best = optimal_path(world)
+    assert math.hypot(80, 80) < best.lower_bound <= best.length < 120
+    dense = np.concatenate([np.linspace(a, b, 200) for a, b in zip(best.path[:-1], best.path[1:], strict=True)])
+    assert not world.classify(dense[:-1]).any(), "the path never enters a puddle"
+
+
+def test_polygons_are_inside_and_around_the_region():
+    disc = Disc((0, 0), 2)
+    inner, outer = polygon(disc, 64, outer=False), polygon(disc, 64, outer=True)
+    assert np.all(np.linalg.norm(inner, axis=1) <= 2 + 1e-12)
+    # Every edge of the outer polygon stays outside the open disc: its midpoints are at radius 2.
+    mids = (outer + np.roll(outer, -1, axis=0)) / 2
+    assert np.allclose(np.linalg.norm(mids, axis=1), 2)
+    np.testing.assert_allclose(closest_point(disc, np.array([[4.0, 0.0]])), [[2.0, 0.0]])
+    np.testing.assert_allclose(closest_point(Capsule((0, 0), (10, 0), 1), np.array([[5.0, 3.0]])), [[5.0, 1.0]])
+
+
+def test_errors():
+    with pytest.raises(ConfigurationError, match="inside"):
+        shortest_path((50, 50), Box((90, 90), (100, 100)), [Disc((50, 50), 5)])
+    enclosed = [Box((80, 80), (101, 85)), Box((80, 80), (85, 101))]  # past the bounds: no way along them
+    with pytest.raises(ConfigurationError, match="cannot be reached"):
+        shortest_path((10, 10), Box((90, 90), (100, 100)), enclosed)
+    with pytest.raises(ConfigurationError, match="point robot"):
+        optimal_path(Reacher.preset("easy"))
