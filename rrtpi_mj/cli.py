@@ -207,7 +207,86 @@ def build_parser() -> argparse.ArgumentParser:
         help="the puddle world's local controller (default kinematic, the paper's)",
     )
     figures.add_argument("--quick", action="store_true", help="a tenth of the samples: a fast preview")
+
+    from rrtpi_mj.experiments.methods import METHODS
+
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="the paper's Section 5: 1 x 15000 against 5 x 3000 samples over seeds",
+        description="RRTPI on the paper preset, 1 iteration x 15000 samples against 5 x 3000, each over "
+        "--runs seeds; writes results.jsonl (resumable), summary.md, summary.csv and plot.png.",
+    )
+    reproduce.add_argument("--runs", type=_positive_int, default=15, help="seeds per configuration (default 15)")
+    compare = commands.add_parser(
+        "compare",
+        help="RRTPI against its baselines at the same numbers of transitions",
+        description="Every method at every budget of total transitions over --runs seeds; tree methods "
+        "split a budget into 5 trees. Writes results.jsonl (resumable), summary.md, summary.csv and "
+        "plot.png (length against samples).",
+    )
+    compare.add_argument("--runs", type=_positive_int, default=5, help="seeds per method and budget (default 5)")
+    compare.add_argument(
+        "--budgets", default="3000,7500,15000", help="total transitions, comma-separated (default 3000,7500,15000)"
+    )
+    compare.add_argument(
+        "--methods", default=",".join(METHODS), help=f"comma-separated, from {', '.join(METHODS)} (default all)"
+    )
+    for sub, default_out in ((reproduce, "runs/reproduce"), (compare, "runs/compare")):
+        sub.add_argument(
+            "--controller",
+            choices=("kinematic", "pd"),
+            default="kinematic",
+            help="kinematic: the faithful reproduction (default); pd: the same in MuJoCo physics",
+        )
+        sub.add_argument("--noise-std", type=_non_negative_float, default=0.0, help="pd setpoint noise (default 0)")
+        sub.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray")
+        sub.add_argument(
+            "--workers", type=_positive_int, default=None, help="processes or Ray CPUs (default all cores)"
+        )
+        sub.add_argument("--address", default=None, help="a running Ray cluster's address (backend ray)")
+        sub.add_argument("--out", type=Path, default=None, help=f"directory (default {default_out}-<controller>)")
+        sub.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from rrtpi_mj.errors import ConfigurationError
+    from rrtpi_mj.experiments.reproduce import PAPER, compare_jobs, reproduce_jobs, run_experiment
+
+    robot_options = (("noise_std", args.noise_std),) if args.noise_std else ()
+    suffix = args.controller + (f"-noise{args.noise_std:g}" if args.noise_std else "")
+    if args.command == "reproduce":
+        jobs = reproduce_jobs(args.runs, args.controller, robot_options=robot_options)
+        title = f"Reproduction, paper preset, {args.controller} controller, {args.runs} runs"
+        out = args.out or Path(f"runs/reproduce-{suffix}")
+        kind, paper = "configurations", PAPER
+    else:
+        try:
+            budgets = [int(b) for b in args.budgets.split(",") if b.strip()]
+        except ValueError:
+            raise ConfigurationError(f"--budgets must be integers separated by commas, got {args.budgets!r}") from None
+        if not budgets or min(budgets) < 5:
+            raise ConfigurationError(f"--budgets must be integers >= 5, got {args.budgets!r}")
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        jobs = compare_jobs(args.runs, args.controller, budgets, methods, robot_options=robot_options)
+        title = f"Baselines, paper preset, {args.controller} controller, {args.runs} runs per point"
+        out = args.out or Path(f"runs/compare-{suffix}")
+        kind, paper = "samples", None
+    started = time.perf_counter()
+    _, table = run_experiment(
+        jobs,
+        out,
+        title=title,
+        plot=kind,
+        paper=paper,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        progress=not args.quiet,
+    )
+    print(table)
+    print(f"wrote {out}/ (results.jsonl, summary.md, summary.csv, plot.png) in {time.perf_counter() - started:.0f} s")
+    return 0
 
 
 def _figures(args: argparse.Namespace) -> int:
@@ -372,6 +451,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run_robot(args, argv)
+        if args.command in ("reproduce", "compare"):
+            return _experiment(args)
         if args.command == "figures":
             return _figures(args)
         if args.command == "render":

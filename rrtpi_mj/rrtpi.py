@@ -230,6 +230,8 @@ class RRTPI:
         terminal_nearest: "live" (default) or "skip" (the paper's code); see ``construct_rrst``.
         batch: extensions per ConstructRRST round (1 = exactly Algorithm 2).
         best: the default best-leaf rule of the Result (see BEST_LEAF_RULES).
+        bias: grow each tree from g ~ V (True, RRTPI) or from the uniform g every
+            iteration (False: a baseline that asks whether the V bias is what helps).
 
     Raises:
         ConfigurationError: on invalid arguments.
@@ -252,6 +254,7 @@ class RRTPI:
         terminal_nearest: str = "live",
         batch: int = 1,
         best: str = "value",
+        bias: bool = True,
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
@@ -291,6 +294,9 @@ class RRTPI:
         self.terminal_nearest = terminal_nearest
         self.batch = int(batch)
         self.best = best
+        if not isinstance(bias, bool | np.bool_):
+            raise ConfigurationError(f"bias must be True or False, got {bias!r}")
+        self.bias = bool(bias)
 
     def config(self) -> dict[str, Any]:
         """The run's settings, JSON-able."""
@@ -308,6 +314,7 @@ class RRTPI:
             "terminal_nearest": self.terminal_nearest,
             "batch": self.batch,
             "best": self.best,
+            "bias": self.bias,
             "domain": self.domain.config(),
         }
 
@@ -329,7 +336,9 @@ class RRTPI:
             # Independent streams per iteration and purpose, fixed by (seed, iteration).
             seq = np.random.SeedSequence(self.seed, spawn_key=(it,))
             pdf_seq, tree_seq, fpe_seq = seq.spawn(3)
-            pdf = ParticlePdf.from_value(self.domain.space, value, self.particles, np.random.default_rng(pdf_seq))
+            pdf = ParticlePdf.from_value(
+                self.domain.space, value if self.bias else None, self.particles, np.random.default_rng(pdf_seq)
+            )
 
             def report(done: int, total: int, it: int = it) -> None:
                 if callback is not None:

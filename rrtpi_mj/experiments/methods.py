@@ -1,0 +1,194 @@
+"""One experiment run: a method on a robot preset with a seed, measured, as a JSON-able record.
+
+Methods, all given the same number of transitions (iterations x samples):
+- "rrtpi": RRTPI (the paper's algorithm).
+- "uniform": the same RRSTs grown from the uniform g every iteration (is the V bias what helps?).
+- "extra-trees": RRTPI with an ExtraTrees regressor in place of the single regression tree.
+- "random-states": FPE on transitions from uniformly random states toward uniformly random
+  targets, not linked into trees (the paper's claim that linked samples are better).
+- "random-walk": FPE on random-walk trajectories from the start, each step toward a uniformly
+  random target, restarted at the start after a terminal state (the paper's other claim).
+The FPE baselines have no tree: they are measured by the closed-loop policy only. Every
+method is also measured by its closed-loop policy (``rrtpi_mj.policy.GreedyPolicy``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.fpe import Experience, fitted_policy_evaluation
+from rrtpi_mj.policy import GreedyPolicy
+
+__all__ = ["METHODS", "TREE_METHODS", "Job", "random_state_experience", "random_walk_experience", "run_job"]
+
+TREE_METHODS = ("rrtpi", "uniform", "extra-trees")
+METHODS = (*TREE_METHODS, "random-states", "random-walk")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of a sweep: what to run, on what, with which seed.
+
+    Attributes:
+        method: one of METHODS.
+        robot, preset, controller: the domain (``robot_class(robot).preset(preset, controller=...)``).
+        iterations, samples: iterations x samples transitions (a tree method's RRTPI
+            iterations and nodes per tree; an FPE baseline's total transitions).
+        seed: the run's seed.
+        robot_options: more preset overrides (e.g. noise_std), as sorted (name, value) pairs.
+    """
+
+    method: str
+    robot: str = "puddle"
+    preset: str = "paper"
+    controller: str = "kinematic"
+    iterations: int = 1
+    samples: int = 15000
+    seed: int = 0
+    robot_options: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigurationError(f"unknown method {self.method!r}; choose from {', '.join(METHODS)}")
+        object.__setattr__(self, "robot_options", tuple(sorted((str(k), v) for k, v in self.robot_options)))
+
+    @property
+    def config(self) -> str:
+        """The configuration's label, e.g. "5x3000"."""
+        return f"{self.iterations}x{self.samples}"
+
+    @property
+    def transitions(self) -> int:
+        return self.iterations * self.samples
+
+    def key(self) -> str:
+        """A stable identity of the run, for the results file."""
+        data = asdict(self)
+        data["robot_options"] = [list(pair) for pair in self.robot_options]
+        return json.dumps(data, sort_keys=True)
+
+    @classmethod
+    def from_key(cls, key: str) -> Job:
+        data = json.loads(key)
+        data["robot_options"] = tuple(tuple(pair) for pair in data.get("robot_options", []))
+        return cls(**data)
+
+
+def _domain(job: Job) -> Any:
+    from rrtpi_mj.domains import robot_class
+
+    return robot_class(job.robot).preset(job.preset, controller=job.controller, **dict(job.robot_options))
+
+
+def random_state_experience(domain: Any, n: int, rng: np.random.Generator, batch: int = 256) -> Experience:
+    """n transitions from uniformly random non-terminal states toward uniformly random targets."""
+    states, nexts, rewards, terminal = [], [], [], []
+    count = 0
+    while count < n:
+        s = domain.space.sample_uniform(batch, rng)
+        s = s[domain.classify(s) == 0]
+        if not len(s):
+            continue
+        out = domain.extend(s, domain.space.sample_uniform(len(s), rng), rng)
+        keep = out.valid
+        states.append(s[keep])
+        nexts.append(domain.space.normalize(out.next_states[keep]))
+        rewards.append(out.rewards[keep])
+        terminal.append(out.terminal[keep] != 0)
+        count += int(keep.sum())
+    return Experience(
+        np.concatenate(states)[:n], np.concatenate(nexts)[:n], np.concatenate(rewards)[:n], np.concatenate(terminal)[:n]
+    )
+
+
+def random_walk_experience(domain: Any, n: int, rng: np.random.Generator) -> Experience:
+    """n transitions of random walks from the start: each step toward a uniformly random
+    target; back to the start after a terminal state (or a step that cannot move)."""
+    d = domain.space.dim
+    states, nexts = np.empty((n, d)), np.empty((n, d))
+    rewards, terminal = np.empty(n), np.zeros(n, dtype=bool)
+    state = np.asarray(domain.start, dtype=float)
+    count = stuck = 0
+    while count < n:
+        out = domain.extend(state[None], domain.space.sample_uniform(1, rng), rng)
+        if not out.valid[0]:
+            stuck += 1
+            if stuck > 100:  # wedged against a bound: start over
+                state, stuck = np.asarray(domain.start, dtype=float), 0
+            continue
+        stuck = 0
+        nxt = domain.space.normalize(out.next_states[0])
+        states[count], nexts[count], rewards[count] = state, nxt, out.rewards[0]
+        terminal[count] = out.terminal[0] != 0
+        count += 1
+        state = np.asarray(domain.start, dtype=float) if out.terminal[0] else nxt
+    return Experience(states, nexts, rewards, terminal)
+
+
+def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
+    """Run one job and measure it. Deterministic given the job (``seconds`` aside).
+
+    Returns:
+        A JSON-able record: the job's fields and key, the tree path's length and whether it
+        reaches the goal (tree methods; None otherwise), the shortest goal path in the final
+        tree, the closed-loop rollout's length, goal and stop reason, and the seconds taken.
+    """
+    if isinstance(job, str):
+        job = Job.from_key(job)
+    elif isinstance(job, dict):
+        job = Job(**{**job, "robot_options": tuple(tuple(p) for p in job.get("robot_options", ()))})
+    from rrtpi_mj.rrtpi import RRTPI
+
+    domain = _domain(job)
+    started = time.perf_counter()
+    record: dict[str, Any] = {"key": job.key(), **asdict(job), "config": job.config, "transitions": job.transitions}
+    record["robot_options"] = [list(pair) for pair in job.robot_options]
+    seq = np.random.SeedSequence(job.seed)
+    if job.method in TREE_METHODS:
+        regressor = None
+        if job.method == "extra-trees":
+            from sklearn.ensemble import ExtraTreesRegressor
+
+            regressor = ExtraTreesRegressor(n_estimators=10, min_samples_split=30, n_jobs=1)
+        result = RRTPI(
+            domain, samples=job.samples, seed=job.seed, regressor=regressor, bias=job.method != "uniform"
+        ).run(job.iterations)
+        value = result.values[-1]
+        record.update(
+            tree_path_length=result.path_length(),
+            tree_reached_goal=bool(result.reached_goal),
+            shortest_goal_path=result.path_length("goal-shortest")
+            if result.path_reaches_goal("goal-shortest")
+            else None,
+            goal_nodes=int(np.sum(result.trees[-1].terminal == 1)),
+        )
+    else:
+        data_rng = np.random.default_rng(seq.spawn(1)[0])
+        maker = random_state_experience if job.method == "random-states" else random_walk_experience
+        experience = maker(domain, job.transitions, data_rng)
+        value = fitted_policy_evaluation(
+            experience, gamma=domain.gamma, random_state=int(seq.generate_state(1)[0] >> 1)
+        ).value
+        record.update(
+            tree_path_length=None,
+            tree_reached_goal=None,
+            shortest_goal_path=None,
+            goal_nodes=int(np.sum(experience.terminal & (experience.rewards == domain.goal_reward))),
+        )
+    learned = time.perf_counter()
+    rollout = GreedyPolicy(domain, value).rollout(rng=np.random.default_rng(job.seed))
+    record.update(
+        rollout_length=rollout.length,
+        rollout_reached_goal=bool(rollout.reached_goal),
+        rollout_stopped=rollout.stopped,
+        rollout_steps=rollout.steps,
+        learn_seconds=learned - started,
+        seconds=time.perf_counter() - started,
+    )
+    return record
