@@ -250,10 +250,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _experiment(args: argparse.Namespace) -> int:
+    from rrtpi_mj.domains import PuddleWorld
     from rrtpi_mj.errors import ConfigurationError
     from rrtpi_mj.experiments.reproduce import PAPER, compare_jobs, reproduce_jobs, run_experiment
 
     robot_options = (("noise_std", args.noise_std),) if args.noise_std else ()
+    PuddleWorld.preset("paper", controller=args.controller, **dict(robot_options))  # bad options fail here, once
     suffix = args.controller + (f"-noise{args.noise_std:g}" if args.noise_std else "")
     if args.command == "reproduce":
         jobs = reproduce_jobs(args.runs, args.controller, robot_options=robot_options)
@@ -418,8 +420,15 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
     finally:
         bar.close()
     wall = time.perf_counter() - started
+    rollout = result.rollout(seed=args.seed)
     extra = {"robot": name, "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
-    write_run(result, out, force=args.force, figures=not args.no_figures, extra=extra)
+    write_run(result, out, force=args.force, figures=not args.no_figures, extra=extra, rollout=rollout)
+    from rrtpi_mj.run_directory import optimal_length
+
+    optimum = optimal_length(world)
+
+    def ratio(length: float) -> str:
+        return f" ({length / optimum:.3f} x the optimum {optimum:.2f})" if optimum else ""
 
     print(
         f"{name}/{args.preset}, {args.controller} controller, {args.iterations} x {args.samples} samples, "
@@ -434,8 +443,12 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
             f"{h.seconds:>8.2f} {h.best_path_length:>8.2f}  {'yes' if h.reached_goal else 'no'}"
         )
     print(
-        f"best tree path ({args.best}): length {result.path_length():.2f}, "
+        f"best tree path ({args.best}): length {result.path_length():.2f}{ratio(result.path_length())}, "
         f"{'reaches' if result.reached_goal else 'does not reach'} the goal; {wall:.1f} s"
+    )
+    print(
+        f"closed-loop policy on V: length {rollout.length:.2f}{ratio(rollout.length)}, "
+        f"{'reaches' if rollout.reached_goal else 'does not reach'} the goal ({rollout.stopped}, {rollout.steps} steps)"
     )
     print(f"wrote {out}/")
     if args.video:

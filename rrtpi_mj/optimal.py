@@ -149,7 +149,8 @@ def _solve(
             if j != i:
                 keep &= ~_strictly_inside(poly, other)
         vertices.append(poly[keep])
-    nodes = np.concatenate(vertices)
+    nodes = np.unique(np.concatenate(vertices[1:]), axis=0) if len(vertices) > 1 else np.empty((0, 2))
+    nodes = np.concatenate([start[None], nodes[np.any(nodes != start, axis=1)]])  # the start first, once
     n = len(nodes)
     rows, cols = np.triu_indices(n, k=1)
     free = ~_blocked(nodes[rows], nodes[cols], polygons)
@@ -158,12 +159,14 @@ def _solve(
     weights[rows[free], cols[free]] = np.maximum(lengths[free], 1e-300)  # 0 means "no edge" to scipy
     weights[cols[free], rows[free]] = weights[rows[free], cols[free]]
     # The goal: a sink reached from each node by the straight leg to its nearest goal point.
+    # The legs carry +1 (taken off below): scipy reads a (near-)zero weight as "no edge".
     feet = closest_point(goal, nodes)
     leg_free = ~_blocked(nodes, feet, polygons)
-    weights[np.arange(n)[leg_free], n] = np.maximum(np.linalg.norm(feet - nodes, axis=1)[leg_free], 1e-300)
+    weights[np.arange(n)[leg_free], n] = 1.0 + np.linalg.norm(feet - nodes, axis=1)[leg_free]
     dist, pred = dijkstra(weights, directed=True, indices=0, return_predecessors=True)
     if not np.isfinite(dist[n]):
         raise ConfigurationError("the goal cannot be reached without crossing a puddle")
+    dist[n] -= 1.0
     route = [n]
     while route[-1] != 0:
         route.append(int(pred[route[-1]]))
@@ -196,11 +199,24 @@ def shortest_path(
     low, high = np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float)
     for region in obstacles:
         if region.contains(start_arr[None])[0]:
-            raise ConfigurationError(f"the start {tuple(start_arr)} lies inside {region!r}")
+            raise ConfigurationError(f"the start {tuple(start_arr.tolist())} lies inside {region!r}")
     if goal.contains(start_arr[None])[0]:
         return OptimalPath(start_arr[None], 0.0, 0.0, True)
+    outline = goal.outline(512)
+    for region in obstacles:
+        # The final leg goes to the goal's nearest point; where an obstacle covers part of the
+        # goal, the optimum may end where their boundaries cross, which is not modelled.
+        if region.contains(outline).any() or goal.contains(polygon(region, segments, outer=False)).any():
+            raise ConfigurationError(f"the goal overlaps {region!r}; the optimum solver needs them apart")
+    outer = [polygon(r, segments, outer=True) for r in obstacles]
+    for region, poly in zip(obstacles, outer, strict=True):
+        if _strictly_inside(start_arr[None], poly)[0]:
+            raise ConfigurationError(
+                f"the start {tuple(start_arr.tolist())} is within {segments}-gon tolerance of {region!r}; "
+                "move it out a little or raise segments"
+            )
     exact = all(isinstance(r, Box) for r in obstacles)
-    upper, path = _solve(start_arr, goal, [polygon(r, segments, outer=True) for r in obstacles], low, high)
+    upper, path = _solve(start_arr, goal, outer, low, high)
     lower = (
         upper
         if exact

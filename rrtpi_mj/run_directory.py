@@ -63,20 +63,47 @@ def _versions() -> dict[str, str]:
     }
 
 
-def run_summary(result: Result) -> dict[str, Any]:
-    """The JSON-able metrics of a Result: its config, the best path under every rule, the history."""
+def optimal_length(domain: Any) -> float | None:
+    """The shortest puddle-free path's length for a point-robot domain; None for others (an arm)."""
+    from rrtpi_mj.errors import ConfigurationError
+    from rrtpi_mj.optimal import optimal_path
+
+    try:
+        return optimal_path(domain).length
+    except ConfigurationError:
+        return None
+
+
+def run_summary(result: Result, *, rollout: Any | None = None) -> dict[str, Any]:
+    """The JSON-able metrics of a Result: its config, the best path under every rule (with its
+    ratio to the optimum where there is one), the closed-loop rollout if given, the history."""
+    optimum = optimal_length(result.domain)
     best = {}
     for rule in BEST_LEAF_RULES:
+        length = result.path_length(rule)
         best[rule] = {
-            "path_length": result.path_length(rule),
+            "path_length": length,
+            "ratio_to_optimum": length / optimum if optimum else None,
             "reached_goal": result.path_reaches_goal(rule),
             "nodes": len(result.best_path(rule)),
+        }
+    closed_loop = None
+    if rollout is not None:
+        closed_loop = {
+            "length": rollout.length,
+            "ratio_to_optimum": rollout.length / optimum if optimum else None,
+            "reached_goal": rollout.reached_goal,
+            "stopped": rollout.stopped,
+            "steps": rollout.steps,
         }
     return {
         "config": result.config,
         "best_rule": result.rule,
         "path_length": result.path_length(),
+        "optimal_length": optimum,
+        "ratio_to_optimum": result.path_length() / optimum if optimum else None,
         "reached_goal": result.reached_goal,
+        "rollout": closed_loop,
         "best_paths": best,
         "iterations": len(result.history),
         "seconds": float(sum(h.seconds for h in result.history)),
@@ -100,6 +127,7 @@ def write_run(
     force: bool = False,
     figures: bool = True,
     extra: dict[str, Any] | None = None,
+    rollout: Any | None = None,
 ) -> Path:
     """Write a run directory; nothing is left behind if writing fails.
 
@@ -112,6 +140,7 @@ def write_run(
         force: replace a non-empty ``out_dir``.
         figures: also write tree.png, value.png and best_path.png.
         extra: more JSON-able fields for metrics.json (e.g. the command line).
+        rollout: the closed-loop policy's Rollout, to record with the tree path.
 
     Returns:
         ``out_dir`` as a Path.
@@ -124,7 +153,7 @@ def write_run(
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     trash: Path | None = None
     try:
-        metrics = {**(extra or {}), **run_summary(result)}
+        metrics = {**(extra or {}), **run_summary(result, rollout=rollout)}
         with open(staging / "metrics.json", "w") as fh:
             json.dump(metrics, fh, indent=2, default=_json_default)
             fh.write("\n")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -76,14 +77,14 @@ def test_sweep_appends_each_run_and_resumes(tmp_path, monkeypatch):
             raise KeyboardInterrupt  # Ctrl-C during the third run
         return run_job(job)
 
-    monkeypatch.setattr(sweep_module, "run_job", counting)
+    monkeypatch.setattr(sweep_module, "run_job_safely", counting)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(jobs, results, workers=1, progress=False)
     assert len(read_results(results)) == 2, "the two finished runs are on disk"
     with open(results, "a") as fh:
         fh.write('{"key": "cut short by a ki')  # a kill in the middle of a write
     calls.clear()
-    monkeypatch.setattr(sweep_module, "run_job", lambda job: (calls.append(job.seed), run_job(job))[1])
+    monkeypatch.setattr(sweep_module, "run_job_safely", lambda job: (calls.append(job.seed), run_job(job))[1])
     records = run_sweep(jobs, results, workers=1, progress=False)
     assert calls == [2, 3], "only the unfinished runs run again"
     assert [r["seed"] for r in records] == [0, 1, 2, 3]
@@ -91,6 +92,27 @@ def test_sweep_appends_each_run_and_resumes(tmp_path, monkeypatch):
     calls.clear()
     run_sweep(jobs, results, workers=1, progress=False)
     assert calls == []
+
+
+def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    from rrtpi_mj.errors import RRSTStalledError
+    from rrtpi_mj.experiments import methods
+
+    real = methods.run_job
+
+    def stalls_on_seed_1(job):
+        if job.seed == 1:
+            raise RRSTStalledError("ConstructRRST drew 310000 samples but added only 1671 of 3000 nodes")
+        return real(job)
+
+    monkeypatch.setattr(methods, "run_job", stalls_on_seed_1)
+    jobs = [Job("random-walk", **TINY, seed=s) for s in range(3)]
+    records = run_sweep(jobs, tmp_path / "r.jsonl", workers=1, progress=False)
+    assert "RRSTStalledError" in records[1]["error"] and records[1]["rollout_length"] is None
+    assert not records[0].get("error") and not records[2].get("error")
+    (row,) = summarize(records, optimum=114.0)
+    assert row["runs"] == 2 and row["failed"] == 1
+    assert "2 (+1 failed)" in markdown_table([row], 114.0)
 
 
 def test_process_pool_matches_inline(tmp_path):
@@ -150,7 +172,8 @@ def test_summary_statistics_by_hand(tmp_path):
     (a, b) = summarize(records, optimum=100.0, paper=PAPER)
     assert a["runs"] == 2 and a["tree_mean"] == 125.0 and a["tree_std"] == pytest.approx(np.std([120, 130], ddof=1))
     assert a["tree_goal_rate"] == 0.5 and a["tree_ratio"] == 1.25 and a["rollout_goal_rate"] == 0.5
-    assert a["paper"] == 173.27 and b["tree_std"] == 0.0
+    assert a["paper"] == 173.27 and math.isnan(b["tree_std"]), "one run has no spread"
+    assert a["tree_goal_mean"] == 120.0, "the mean over goal-reaching runs only"
     table = markdown_table([a, b], 100.0)
     assert "125.00 ± 7.07 (1.250)" in table and "173.27" in table and "147.84" in table
     plot_configurations(records, 100.0, tmp_path / "c.png", PAPER)

@@ -107,3 +107,17 @@ def test_errors():
         shortest_path((10, 10), Box((90, 90), (100, 100)), enclosed)
     with pytest.raises(ConfigurationError, match="point robot"):
         optimal_path(Reacher.preset("easy"))
+
+
+def test_edge_cases_found_in_review():
+    # A start on the goal's boundary: a zero-length leg is still an edge.
+    assert shortest_path((90, 50), Box((90, 40), (100, 60)), []).length == 0.0
+    # A goal that an obstacle covers in part is refused rather than answered wrongly.
+    with pytest.raises(ConfigurationError, match="overlaps"):
+        shortest_path((0, 50.5), Disc((20, 50), 5), [Box((12, 40), (19, 50.5))])
+    # A start on a round puddle's boundary is inside its circumscribed polygon: say so.
+    with pytest.raises(ConfigurationError, match="tolerance"):
+        shortest_path((45, 50), Box((90, 40), (100, 60)), [Disc((50, 50), 5)])
+    # Coincident vertices (two boxes sharing a corner) are one node.
+    best = shortest_path((10, 10), Box((90, 90), (100, 100)), [Box((30, 30), (50, 50)), Box((50, 50), (70, 70))])
+    assert best.exact and best.length > math.hypot(80, 80)

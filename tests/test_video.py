@@ -75,7 +75,9 @@ def test_puddle_video_decodes_with_the_asked_frames_size_and_colours(tmp_path, p
         progress=False,
     )
     replay = replay_path(world, puddle_run.best_path())
-    expected = int(np.floor(replay.times[-1] * 20 / 2.0 + 1e-9)) + 1  # one frame per 0.1 s simulated
+    # One frame per 0.1 s simulated, and one more at the very end if it falls between.
+    ticks = int(np.floor(replay.times[-1] / 0.1 + 1e-9)) + 1
+    expected = ticks + (0.1 * (ticks - 1) < replay.times[-1] - 1e-9)
     frames = decode(out)
     assert stats.frames == expected == len(frames)
     assert frames.shape[1:] == (240, 320, 3)
@@ -201,3 +203,21 @@ def test_strip_of_frames(tmp_path, puddle_run):
     # The strip's first panel is the video's first frame (up to H.264's loss).
     assert np.abs(pixels[:, :160].astype(int) - frames[0]).mean() < 6
     assert stats.frames == len(frames)
+
+
+def test_egl_is_chosen_even_when_mujoco_was_imported_first(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import mujoco, rrtpi_mj\n"
+        "from rrtpi_mj.viz.video import make_renderer\n"
+        "m = mujoco.MjModel.from_xml_string(\"<mujoco><worldbody><geom size='1'/></worldbody></mujoco>\")\n"
+        "r = make_renderer(m, 32, 24, 100); d = mujoco.MjData(m); mujoco.mj_forward(m, d)\n"
+        "r.update_scene(d); print(r.render().shape)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "PYOPENGL_PLATFORM")}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "(24, 32, 3)" in done.stdout

@@ -21,11 +21,20 @@ from typing import Any
 
 import numpy as np
 
+from rrtpi_mj.domains.base import Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import Experience, fitted_policy_evaluation
 from rrtpi_mj.policy import GreedyPolicy
 
-__all__ = ["METHODS", "TREE_METHODS", "Job", "random_state_experience", "random_walk_experience", "run_job"]
+__all__ = [
+    "METHODS",
+    "TREE_METHODS",
+    "Job",
+    "random_state_experience",
+    "random_walk_experience",
+    "run_job",
+    "run_job_safely",
+]
 
 TREE_METHODS = ("rrtpi", "uniform", "extra-trees")
 METHODS = (*TREE_METHODS, "random-states", "random-walk")
@@ -89,8 +98,11 @@ def _domain(job: Job) -> Any:
 def random_state_experience(domain: Any, n: int, rng: np.random.Generator, batch: int = 256) -> Experience:
     """n transitions from uniformly random non-terminal states toward uniformly random targets."""
     states, nexts, rewards, terminal = [], [], [], []
-    count = 0
+    count = rounds = 0
     while count < n:
+        rounds += 1
+        if rounds > 1000 + 100 * n // batch:
+            raise ConfigurationError(f"only {count} of {n} random transitions could move: is the whole space terminal?")
         s = domain.space.sample_uniform(batch, rng)
         s = s[domain.classify(s) == 0]
         if not len(s):
@@ -166,7 +178,7 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             shortest_goal_path=result.path_length("goal-shortest")
             if result.path_reaches_goal("goal-shortest")
             else None,
-            goal_nodes=int(np.sum(result.trees[-1].terminal == 1)),
+            goal_nodes=int(np.sum(result.trees[-1].terminal == Terminal.GOAL)),
         )
     else:
         data_rng = np.random.default_rng(seq.spawn(1)[0])
@@ -179,7 +191,7 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             tree_path_length=None,
             tree_reached_goal=None,
             shortest_goal_path=None,
-            goal_nodes=int(np.sum(experience.terminal & (experience.rewards == domain.goal_reward))),
+            goal_nodes=int(np.sum(domain.classify(experience.next_states) == Terminal.GOAL)),
         )
     learned = time.perf_counter()
     rollout = GreedyPolicy(domain, value).rollout(rng=np.random.default_rng(job.seed))
@@ -192,3 +204,34 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
         seconds=time.perf_counter() - started,
     )
     return record
+
+
+def run_job_safely(job: Job | dict[str, Any] | str) -> dict[str, Any]:
+    """``run_job``, but a run that fails with the package's own error (e.g. an RRST that
+    stalls) becomes a record with ``error`` set and no measurements, so a sweep goes on."""
+    from rrtpi_mj.errors import RRTPIError
+
+    if isinstance(job, str):
+        job = Job.from_key(job)
+    elif isinstance(job, dict):
+        job = Job(**{**job, "robot_options": tuple(tuple(p) for p in job.get("robot_options", ()))})
+    started = time.perf_counter()
+    try:
+        return run_job(job)
+    except RRTPIError as exc:
+        record: dict[str, Any] = {"key": job.key(), **asdict(job), "config": job.config, "transitions": job.transitions}
+        record["robot_options"] = [list(pair) for pair in job.robot_options]
+        record.update(
+            error=f"{type(exc).__name__}: {exc}",
+            tree_path_length=None,
+            tree_reached_goal=None,
+            shortest_goal_path=None,
+            goal_nodes=None,
+            rollout_length=None,
+            rollout_reached_goal=None,
+            rollout_stopped=None,
+            rollout_steps=None,
+            learn_seconds=None,
+            seconds=time.perf_counter() - started,
+        )
+        return record

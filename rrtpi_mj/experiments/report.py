@@ -17,9 +17,11 @@ COLUMNS = (
     "method",
     "config",
     "runs",
+    "failed",
     "tree_mean",
     "tree_std",
     "tree_goal_rate",
+    "tree_goal_mean",
     "tree_ratio",
     "rollout_mean",
     "rollout_std",
@@ -34,7 +36,7 @@ def _stats(values: Sequence[float | None]) -> tuple[float, float]:
     x = np.asarray([v for v in values if v is not None], dtype=float)
     if not len(x):
         return math.nan, math.nan
-    return float(x.mean()), float(x.std(ddof=1)) if len(x) > 1 else 0.0
+    return float(x.mean()), float(x.std(ddof=1)) if len(x) > 1 else math.nan
 
 
 def summarize(
@@ -46,25 +48,30 @@ def summarize(
     for r in records:
         groups.setdefault((r["method"], r["config"]), []).append(r)
     rows = []
-    for (method, config), group in groups.items():
+    for (method, config), everything in groups.items():
+        group = [r for r in everything if not r.get("error")]
+        failed = len(everything) - len(group)
         tree_mean, tree_std = _stats([r["tree_path_length"] for r in group])
         roll_mean, roll_std = _stats([r["rollout_length"] for r in group])
         tree_goal = [r["tree_reached_goal"] for r in group if r["tree_reached_goal"] is not None]
+        goal_mean, _ = _stats([r["tree_path_length"] for r in group if r["tree_reached_goal"]])
         rows.append(
             {
                 "method": method,
                 "config": config,
-                "transitions": group[0]["transitions"],
+                "transitions": everything[0]["transitions"],
                 "runs": len(group),
+                "failed": failed,
                 "tree_mean": tree_mean,
                 "tree_std": tree_std,
                 "tree_goal_rate": float(np.mean(tree_goal)) if tree_goal else math.nan,
+                "tree_goal_mean": goal_mean,
                 "tree_ratio": tree_mean / optimum,
                 "rollout_mean": roll_mean,
                 "rollout_std": roll_std,
-                "rollout_goal_rate": float(np.mean([r["rollout_reached_goal"] for r in group])),
+                "rollout_goal_rate": float(np.mean([r["rollout_reached_goal"] for r in group])) if group else math.nan,
                 "rollout_ratio": roll_mean / optimum,
-                "seconds_mean": float(np.mean([r["seconds"] for r in group])),
+                "seconds_mean": float(np.mean([r["seconds"] for r in group])) if group else math.nan,
                 "paper": (paper or {}).get(config, math.nan) if method == "rrtpi" else math.nan,
             }
         )
@@ -81,9 +88,10 @@ def markdown_table(rows: Sequence[dict[str, Any]], optimum: float) -> str:
     """The summary as a markdown table."""
     head = (
         "| method | iterations x samples | runs | tree path: mean ± std (ratio to optimum) | tree path reaches goal "
-        "| rollout: mean ± std (ratio) | rollout reaches goal | paper's mean | seconds per run |"
+        "| mean over those (ratio) | rollout: mean ± std (ratio) | rollout reaches goal | paper's mean "
+        "| seconds per run |"
     )
-    lines = [head, "|" + "---|" * 9]
+    lines = [head, "|" + "---|" * 10]
     for r in rows:
         tree = (
             "-"
@@ -92,11 +100,20 @@ def markdown_table(rows: Sequence[dict[str, Any]], optimum: float) -> str:
         )
         rollout = f"{_fmt(r['rollout_mean'])} ± {_fmt(r['rollout_std'])} ({_fmt(r['rollout_ratio'], 3)})"
         goal = "-" if math.isnan(r["tree_goal_rate"]) else f"{r['tree_goal_rate']:.0%}"
+        goal_mean = (
+            "-"
+            if math.isnan(r["tree_goal_mean"])
+            else f"{r['tree_goal_mean']:.2f} ({r['tree_goal_mean'] / optimum:.3f})"
+        )
+        rollout_goal = "-" if math.isnan(r["rollout_goal_rate"]) else f"{r['rollout_goal_rate']:.0%}"
+        runs = f"{r['runs']}" + (f" (+{r['failed']} failed)" if r.get("failed") else "")
         lines.append(
-            f"| {r['method']} | {r['config'].replace('x', ' x ')} | {r['runs']} | {tree} | {goal} | {rollout} "
-            f"| {r['rollout_goal_rate']:.0%} | {_fmt(r['paper'])} | {_fmt(r['seconds_mean'], 1)} |"
+            f"| {r['method']} | {r['config'].replace('x', ' x ')} | {runs} | {tree} | {goal} | {goal_mean} | {rollout} "
+            f"| {rollout_goal} | {_fmt(r['paper'])} | {_fmt(r['seconds_mean'], 1)} |"
         )
     lines.append(f"\nOptimal puddle-free path: {optimum:.2f}.")
+    if any(r.get("failed") for r in rows):
+        lines.append("Failed runs (see their `error` in results.jsonl) are left out of the statistics.")
     return "\n".join(lines)
 
 
@@ -111,14 +128,15 @@ def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> None:
 def plot_configurations(
     records: Sequence[dict[str, Any]], optimum: float, path: str | Path, paper: dict[str, float] | None = None
 ) -> None:
-    """Box plots of the tree-path and rollout lengths per configuration, optimum and paper marked."""
+    """Box plots of the tree-path and rollout lengths per configuration (all methods of a
+    configuration together: meant for one method's runs), optimum and paper marked."""
     from matplotlib.figure import Figure
 
     configs = list(dict.fromkeys(r["config"] for r in records))
     fig = Figure(figsize=(9, 4.2), dpi=100, layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, field, title in ((axes[0], "tree_path_length", "tree path"), (axes[1], "rollout_length", "rollout")):
-        data = [[r[field] for r in records if r["config"] == c and r[field] is not None] for c in configs]
+        data = [[r[field] for r in records if r["config"] == c and r.get(field) is not None] for c in configs]
         ax.boxplot(data, tick_labels=[c.replace("x", " x ") for c in configs])
         ax.axhline(optimum, color="#1e7a2e", linestyle="--", label=f"optimum {optimum:.2f}")
         if paper and field == "tree_path_length":
@@ -134,24 +152,54 @@ def plot_configurations(
 
 
 def plot_against_samples(records: Sequence[dict[str, Any]], optimum: float, path: str | Path) -> None:
-    """Mean length against total transitions for each method (tree path where there is one)."""
+    """Against total transitions, per method: how often the tree path (solid) and the rollout
+    (dashed) reach the goal, and the mean tree-path length over the runs whose path does.
+
+    A path that stops short of the goal is short, so lengths are averaged only over the
+    runs that reach it (a point is left out where none does)."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(9, 4.2), dpi=100, layout="constrained")
-    axes = fig.subplots(1, 2)
-    methods = list(dict.fromkeys(r["method"] for r in records))
-    for ax, field, title in ((axes[0], "tree_path_length", "tree path"), (axes[1], "rollout_length", "rollout")):
-        for method in methods:
-            mine = [r for r in records if r["method"] == method and r[field] is not None]
-            budgets = sorted({r["transitions"] for r in mine})
-            if not budgets:
-                continue
-            means = [np.mean([r[field] for r in mine if r["transitions"] == b]) for b in budgets]
-            stds = [np.std([r[field] for r in mine if r["transitions"] == b]) for b in budgets]
-            ax.errorbar(budgets, means, yerr=stds, marker="o", capsize=3, label=method)
-        ax.axhline(optimum, color="#1e7a2e", linestyle="--", label="optimum")
-        ax.set_xlabel("total transitions")
-        ax.set_ylabel(f"mean {title} length")
-        ax.set_title(f"{title} length against samples")
-        ax.legend(fontsize=8)
+    rate_ax, length_ax = fig.subplots(1, 2)
+    ok = [r for r in records if not r.get("error")]
+    for i, method in enumerate(dict.fromkeys(r["method"] for r in ok)):
+        colour = f"C{i}"
+        mine = [r for r in ok if r["method"] == method]
+        budgets = sorted({r["transitions"] for r in mine})
+        at = [[r for r in mine if r["transitions"] == b] for b in budgets]
+        if mine[0]["tree_reached_goal"] is not None:
+            rate_ax.plot(
+                budgets,
+                [np.mean([r["tree_reached_goal"] for r in g]) for g in at],
+                "o-",
+                color=colour,
+                label=f"{method}: tree path",
+            )
+            xs, means, stds = [], [], []
+            for b, g in zip(budgets, at, strict=True):
+                lengths = [r["tree_path_length"] for r in g if r["tree_reached_goal"]]
+                if lengths:
+                    xs.append(b)
+                    means.append(np.mean(lengths))
+                    stds.append(np.std(lengths, ddof=1) if len(lengths) > 1 else 0.0)
+            if xs:
+                length_ax.errorbar(xs, means, yerr=stds, marker="o", capsize=3, color=colour, label=method)
+        rate_ax.plot(
+            budgets,
+            [np.mean([r["rollout_reached_goal"] for r in g]) for g in at],
+            "s--",
+            color=colour,
+            alpha=0.7,
+            label=f"{method}: rollout",
+        )
+    rate_ax.set_xlabel("total transitions")
+    rate_ax.set_ylabel("fraction of runs reaching the goal")
+    rate_ax.set_ylim(-0.05, 1.05)
+    rate_ax.set_title("goal rate against samples")
+    rate_ax.legend(fontsize=7)
+    length_ax.axhline(optimum, color="#1e7a2e", linestyle="--", label=f"optimum {optimum:.2f}")
+    length_ax.set_xlabel("total transitions")
+    length_ax.set_ylabel("mean tree-path length (goal-reaching runs)")
+    length_ax.set_title("tree-path length against samples")
+    length_ax.legend(fontsize=8)
     fig.savefig(path)

@@ -2,7 +2,9 @@
 
 Every finished run is appended to a JSON-lines results file at once (flushed and synced),
 so an interrupted sweep loses only the runs in flight; running it again skips the runs
-already in the file. A line cut short by a kill is ignored on reading.
+already in the file. A line cut short by a kill is ignored on reading. A run that fails
+with the package's own error (an RRST that stalls) is recorded with its ``error`` and counts
+as done: it is deterministic, so running it again would fail again.
 """
 
 from __future__ import annotations
@@ -16,15 +18,25 @@ from pathlib import Path
 from typing import Any
 
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.experiments.methods import Job, run_job
+from rrtpi_mj.experiments.methods import Job, run_job_safely
 
 __all__ = ["BACKENDS", "read_results", "run_sweep"]
 
 BACKENDS = ("local", "ray")
 
 
-def read_results(results_file: str | Path) -> dict[str, dict[str, Any]]:
-    """The records in a results file by job key (later lines win; broken lines are skipped)."""
+def _version() -> str:
+    from rrtpi_mj import __version__
+
+    return __version__
+
+
+def read_results(results_file: str | Path, *, version: str | None = None) -> dict[str, dict[str, Any]]:
+    """The records in a results file by job key (later lines win; broken lines are skipped).
+
+    Args:
+        version: keep only records made by this rrtpi_mj version (default: any).
+    """
     path = Path(results_file)
     records: dict[str, dict[str, Any]] = {}
     if not path.exists():
@@ -36,7 +48,8 @@ def read_results(results_file: str | Path) -> dict[str, dict[str, Any]]:
             except json.JSONDecodeError:
                 continue  # a line cut short by a kill
             if isinstance(record, dict) and "key" in record:
-                records[record["key"]] = record
+                if version is None or record.get("version") == version:
+                    records[record["key"]] = record
     return records
 
 
@@ -47,20 +60,26 @@ def _cores() -> int:
 def _local(jobs: Sequence[Job], workers: int) -> Iterator[dict[str, Any]]:
     if workers == 1 or len(jobs) == 1:
         for job in jobs:
-            yield run_job(job)
+            yield run_job_safely(job)
         return
     # spawn, not fork: the parent may hold MuJoCo's and OpenMP's thread pools.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        pending = {pool.submit(run_job, job.key()) for job in jobs}
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    yield future.result()
-        except BaseException:
-            for future in pending:
-                future.cancel()
-            raise
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+    failure: BaseException | None = None
+    try:
+        pending = {pool.submit(run_job_safely, job.key()) for job in jobs}
+        while pending and failure is None:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:  # every finished run is kept, even if another one failed
+                try:
+                    record = future.result()
+                except Exception as exc:
+                    failure = failure or exc
+                    continue
+                yield record
+        if failure is not None:
+            raise failure
+    finally:
+        pool.shutdown(wait=failure is None, cancel_futures=True)
 
 
 def _ray(jobs: Sequence[Job], workers: int | None, address: str | None) -> Iterator[dict[str, Any]]:
@@ -73,7 +92,7 @@ def _ray(jobs: Sequence[Job], workers: int | None, address: str | None) -> Itera
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=workers or _cores(), log_to_driver=False, include_dashboard=False)
-    remote = ray.remote(num_cpus=1)(run_job)
+    remote = ray.remote(num_cpus=1)(run_job_safely)
     pending = [remote.remote(job.key()) for job in jobs]
     try:
         while pending:
@@ -94,7 +113,10 @@ def run_sweep(
     address: str | None = None,
     progress: bool = True,
 ) -> list[dict[str, Any]]:
-    """Run every job not yet in ``results_file``; return all the jobs' records, in job order.
+    """Run every job not yet in ``results_file``; return one record per distinct job, in order.
+
+    With the local backend, runs go to fresh ``spawn`` processes, which re-import the calling
+    script: a script that calls ``run_sweep`` needs an ``if __name__ == "__main__":`` guard.
 
     Args:
         jobs: the runs.
@@ -118,7 +140,8 @@ def run_sweep(
         raise ConfigurationError("address is for the ray backend: pass backend='ray'")
     path = Path(results_file)
     path.parent.mkdir(parents=True, exist_ok=True)
-    done = read_results(path)
+    version = _version()
+    done = read_results(path, version=version)  # a run by another version is run again
     unique: dict[str, Job] = {}
     for job in jobs:
         unique.setdefault(job.key(), job)
@@ -131,6 +154,7 @@ def run_sweep(
                     fh.write("\n")  # after a line cut short: start a fresh one
                 runs = _local(todo, workers or _cores()) if backend == "local" else _ray(todo, workers, address)
                 for record in runs:
+                    record["version"] = version
                     fh.write(json.dumps(record) + "\n")
                     fh.flush()
                     os.fsync(fh.fileno())
@@ -139,7 +163,7 @@ def run_sweep(
                     bar.update()
     finally:
         bar.close()
-    return [done[job.key()] for job in jobs]
+    return [done[key] for key in unique]
 
 
 def _ends_with_newline(path: Path) -> bool:

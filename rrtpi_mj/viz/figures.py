@@ -4,7 +4,7 @@ Figure 1: an RRT of 3000 nodes grown uniformly in (0,100)^2 from (50,50).
 Figure 2: (a) the first, unbiased RRST from (10,10) on the paper preset, with the puddle and
 the goal; (b) the V learned from it.
 Figure 3: the best tree path after 1 x 15000 samples beside the one after 5 x 3000, each on its
-tree.
+tree, with the optimal puddle-free path.
 Reacher: V over the (shoulder, wrist) torus with the best path, and the workspace view.
 
 Every figure is computed here, from a seed, by the library's own RRTPI: nothing is loaded.
@@ -99,11 +99,15 @@ def figure_best_paths(spec: FigureSpec = FigureSpec(), optimal: np.ndarray | Non
     """Figure 3: the best tree path after 1 x long_samples beside short_iterations x short_samples.
 
     Args:
-        optimal: (K, 2) the optimal puddle-free path, drawn on both panels when given.
+        optimal: (K, 2) the optimal puddle-free path drawn on both panels (default: computed
+            by ``rrtpi_mj.optimal.optimal_path``).
     """
     from rrtpi_mj.domains.puddle import PuddleWorld
+    from rrtpi_mj.optimal import optimal_path
 
     world = PuddleWorld.preset("paper", controller=spec.controller)
+    if optimal is None:
+        optimal = optimal_path(world).path
     runs = [
         (1, spec.long_samples, _run(world, 1, spec.long_samples, spec)),
         (spec.short_iterations, spec.short_samples, _run(world, spec.short_iterations, spec.short_samples, spec)),
@@ -114,8 +118,8 @@ def figure_best_paths(spec: FigureSpec = FigureSpec(), optimal: np.ndarray | Non
         plot_tree(ax, world, result.trees[-1], color="#b8c4d6")
         length = result.path_length()
         plot_path(ax, world, result.best_path(), label=f"best tree path: {length:.2f}")
-        if optimal is not None:
-            plot_path(ax, world, optimal, color="#111111", label="optimal puddle-free path")
+        best = world.space.path_length(optimal)
+        plot_path(ax, world, optimal, color="#111111", label=f"optimal puddle-free path: {best:.2f}")
         reached = "reaches the goal" if result.reached_goal else "does not reach the goal"
         ax.set_title(f"{iterations} x {samples} samples: length {length:.2f}, {reached}")
         ax.legend(loc="lower right", fontsize=8)

@@ -129,11 +129,13 @@ def _select_gl_backend() -> None:
     """On a Linux machine with no display, make sure MuJoCo renders through EGL.
 
     ``import rrtpi_mj`` sets MUJOCO_GL=egl when there is no DISPLAY; but if MuJoCo was
-    imported first, it chose GLFW, which cannot open a window here (and a failed GLFW
-    context cannot be recovered from). Switch its context class to EGL before any try.
+    imported first (with MUJOCO_GL unset), it chose GLFW, which cannot open a window here
+    (and a failed GLFW context cannot be recovered from). Switch its context class to EGL
+    before any try.
     """
-    if not sys.platform.startswith("linux") or os.environ.get("DISPLAY") or os.environ.get("MUJOCO_GL"):
-        return
+    requested = os.environ.get("MUJOCO_GL", "").lower()
+    if not sys.platform.startswith("linux") or os.environ.get("DISPLAY") or requested not in ("", "egl"):
+        return  # a display, or the user chose a backend: MuJoCo's own choice stands
     from mujoco.rendering.classic import gl_context
 
     current = getattr(gl_context, "GLContext", None)
@@ -264,8 +266,8 @@ def render_video(
     if not np.isfinite(speed) or speed <= 0:
         raise ConfigurationError(f"speed must be a positive number, got {speed!r}")
     frame_times = np.arange(0.0, duration + 1e-9, speed / fps)
-    if len(frame_times) < 2:
-        frame_times = np.array([0.0, duration])
+    if len(frame_times) < 2 or frame_times[-1] < duration - 1e-9:
+        frame_times = np.append(frame_times, duration)  # the last frame shows where the path ends
     frames = np.column_stack(
         [np.interp(frame_times, replay.times, replay.states[:, j]) for j in range(domain.space.dim)]
     )
