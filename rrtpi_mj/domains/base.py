@@ -199,14 +199,23 @@ def first_region_entry(path: np.ndarray, regions: Sequence[Region], codes: Seque
     path = np.asarray(path, dtype=float)
     n_batch, n_points = path.shape[:2]
     n_seg = n_points - 1
-    p0 = path[:, :-1].reshape(-1, 2)
-    p1 = path[:, 1:].reshape(-1, 2)
-    best_t0 = np.full(len(p0), np.inf)
-    best_t = np.zeros(len(p0))
-    best_code = np.zeros(len(p0), dtype=np.int8)
+    p0_all = path[:, :-1].reshape(-1, 2)
+    p1_all = path[:, 1:].reshape(-1, 2)
+    best_t0 = np.full(len(p0_all), np.inf)
+    best_t = np.zeros(len(p0_all))
+    best_code = np.zeros(len(p0_all), dtype=np.int8)
+    # Only motions whose bounding box meets a region's can enter it: the exact segment test
+    # runs on those motions' segments alone (most motions are far from every region).
+    low, high = path.min(axis=1), path.max(axis=1)  # (B, 2); NaN rows compare False: skipped
     for region, code in zip(regions, codes, strict=True):
+        r_lo, r_hi = region.bounds()
+        near = np.flatnonzero(np.all((high > r_lo) & (low < r_hi), axis=1))
+        if not len(near):
+            continue
+        seg = (near[:, None] * n_seg + np.arange(n_seg)[None, :]).ravel()
+        p0, p1 = p0_all[seg], p1_all[seg]
         t0, t1 = region.segment_interval(p0, p1)
-        hit = (t0 < t1) & (t0 < best_t0)
+        hit = (t0 < t1) & (t0 < best_t0[seg])
         if not hit.any():
             continue
         chord_mid = 0.5 * (np.where(hit, t0, 0.0) + np.where(hit, t1, 0.0))
@@ -214,9 +223,10 @@ def first_region_entry(path: np.ndarray, regions: Sequence[Region], codes: Seque
         # The stop point must be strictly inside: a chord so short that its middle rounds
         # onto the boundary only grazes the region, and does not enter it.
         hit &= region.contains(p0 + stop[:, None] * (p1 - p0))
-        best_t0 = np.where(hit, t0, best_t0)
-        best_t = np.where(hit, stop, best_t)
-        best_code = np.where(hit, np.int8(code), best_code)
+        idx = seg[hit]
+        best_t0[idx] = t0[hit]
+        best_t[idx] = stop[hit]
+        best_code[idx] = np.int8(code)
     hit = (best_code != 0).reshape(n_batch, n_seg)
     any_hit = hit.any(axis=1)
     segment = np.where(any_hit, hit.argmax(axis=1), -1)
