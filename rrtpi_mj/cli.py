@@ -54,6 +54,13 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _batch(text: str) -> int | str:
+    """An argparse type: a positive integer or "auto"."""
+    if text == "auto":
+        return "auto"
+    return _positive_int(text)
+
+
 def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -> None:
     from rrtpi_mj.rrst import TERMINAL_NEAREST
     from rrtpi_mj.rrtpi import BEST_LEAF_RULES
@@ -93,9 +100,10 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
     )
     group.add_argument(
         "--batch",
-        type=_positive_int,
+        type=_batch,
         default=1,
-        help="extensions per tree-growing round; 1 is exactly Algorithm 2 (default 1)",
+        help="extensions per tree-growing round; 1 is exactly Algorithm 2 (default 1); auto grows "
+        "the round with the tree (len(tree) // 32, at most 256)",
     )
     group.add_argument(
         "--tolerance",
@@ -239,6 +247,12 @@ def build_parser() -> argparse.ArgumentParser:
             help="kinematic: the faithful reproduction (default); pd: the same in MuJoCo physics",
         )
         sub.add_argument("--noise-std", type=_non_negative_float, default=0.0, help="pd setpoint noise (default 0)")
+        sub.add_argument(
+            "--batch",
+            type=_batch,
+            default=1,
+            help="extensions per RRST round; 1 is exactly Algorithm 2 (default 1); auto: len(tree) // 32",
+        )
         sub.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray")
         sub.add_argument(
             "--workers", type=_positive_int, default=None, help="processes or Ray CPUs (default all cores)"
@@ -257,9 +271,11 @@ def _experiment(args: argparse.Namespace) -> int:
     robot_options = (("noise_std", args.noise_std),) if args.noise_std else ()
     PuddleWorld.preset("paper", controller=args.controller, **dict(robot_options))  # bad options fail here, once
     suffix = args.controller + (f"-noise{args.noise_std:g}" if args.noise_std else "")
+    suffix += f"-batch{args.batch}" if args.batch != 1 else ""
     if args.command == "reproduce":
-        jobs = reproduce_jobs(args.runs, args.controller, robot_options=robot_options)
+        jobs = reproduce_jobs(args.runs, args.controller, robot_options=robot_options, batch=args.batch)
         title = f"Reproduction, paper preset, {args.controller} controller, {args.runs} runs"
+        title += f", batch {args.batch}" if args.batch != 1 else ""
         out = args.out or Path(f"runs/reproduce-{suffix}")
         kind, paper = "configurations", PAPER
     else:
@@ -270,7 +286,7 @@ def _experiment(args: argparse.Namespace) -> int:
         if not budgets or min(budgets) < 5:
             raise ConfigurationError(f"--budgets must be integers >= 5, got {args.budgets!r}")
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-        jobs = compare_jobs(args.runs, args.controller, budgets, methods, robot_options=robot_options)
+        jobs = compare_jobs(args.runs, args.controller, budgets, methods, robot_options=robot_options, batch=args.batch)
         title = f"Baselines, paper preset, {args.controller} controller, {args.runs} runs per point"
         out = args.out or Path(f"runs/compare-{suffix}")
         kind, paper = "samples", None

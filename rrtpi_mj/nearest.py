@@ -5,8 +5,11 @@ the newest points sit in a small buffer searched by brute force, and older point
 static k-d trees ("levels") whose sizes fall geometrically from the oldest to the newest.
 When the buffer fills it becomes a level, and a level is merged into the one before it while
 that one is less than ``growth`` times its size. So there are at most about
-``log_growth(n / buffer_size) + 1`` levels, each point is rebuilt O(log n) times in all, and a
-query costs a few k-d tree descents plus a bounded brute-force scan: flat as n grows.
+``log_growth(n / buffer_size) + 1`` levels, each point is rebuilt about
+``growth / 2 * log_growth(n / buffer_size)`` times in all, and a query costs a few k-d tree
+descents plus a bounded brute-force scan: nearly flat as n grows. growth 4 (the default) was
+the fastest measured for tree growth (kinematic, 1e5 nodes, batch 256: 83k nodes/s, against
+65k with 32, whose levels are rebuilt 16 times each; scripts/bench.py).
 
 Wrapped coordinates (angles) are handled exactly by also querying each point shifted by
 plus and minus the period on every wrapped axis.
@@ -42,7 +45,7 @@ class GrowingKDTree:
         *,
         period: np.ndarray | None = None,
         buffer_size: int = 256,
-        growth: int = 32,
+        growth: int = 4,
         leafsize: int = 16,
     ) -> None:
         if dim < 1:

@@ -99,6 +99,27 @@ class RRSTStats(NamedTuple):
     seconds: float
 
 
+#: batch="auto": a round extends len(tree) // AUTO_BATCH_DIVISOR nodes, at most AUTO_BATCH_MAX
+AUTO_BATCH_DIVISOR = 32
+AUTO_BATCH_MAX = 256
+
+
+def check_batch(batch: int | str) -> int | str:
+    """A valid batch: a positive integer or "auto"."""
+    if batch == "auto":
+        return "auto"
+    if isinstance(batch, str):
+        raise ConfigurationError(f"batch must be a positive integer or 'auto', got {batch!r}")
+    return positive_int(batch, "batch")
+
+
+def round_size(batch: int | str, nodes: int) -> int:
+    """Extensions in the next round of a tree of ``nodes`` nodes."""
+    if batch == "auto":
+        return max(1, min(AUTO_BATCH_MAX, nodes // AUTO_BATCH_DIVISOR))
+    return int(batch)
+
+
 def construct_rrst(
     domain: Domain,
     sampler: Sampler,
@@ -106,7 +127,7 @@ def construct_rrst(
     rng: np.random.Generator,
     *,
     terminal_nearest: str = "live",
-    batch: int = 1,
+    batch: int | str = 1,
     max_draws: int | None = None,
     progress: Progress | None = None,
 ) -> tuple[Tree, RRSTStats]:
@@ -116,7 +137,11 @@ def construct_rrst(
     growing k-d tree, and extends those nodes toward their samples with the domain's local
     controller (``domain.extend``, which also gives the reward). Successful extensions become
     nodes; terminal nodes are never extended. ``batch=1`` is exactly Algorithm 2; with a larger
-    batch the nearest nodes of one round are found before that round's nodes are added.
+    batch the nearest nodes of one round are found before that round's nodes are added, so the
+    tree's frontier advances at most one step per round: a fixed batch B makes a young tree
+    bushy (B = 64 on 3000 nodes: depth 48 instead of 165, and no path to the goal).
+    ``batch="auto"`` grows the round with the tree, ``len(tree) // 32`` (1 while the tree has
+    under 64 nodes, at most 256): a round then adds about 3 % of the tree.
 
     A sample that a node already lies on (within ``domain.min_move``) is dropped without an
     extension. A sample whose nearest node is terminal is given to the nearest live node
@@ -130,7 +155,7 @@ def construct_rrst(
         samples: nodes to add, >= 1.
         rng: the randomness of sampling and of the transitions.
         terminal_nearest: "live" or "skip".
-        batch: extensions per round, >= 1.
+        batch: extensions per round, >= 1, or "auto" (see above).
         max_draws: give up after this many samples (default 100 per node plus 10000).
         progress: called as progress(nodes_added, samples) now and then.
 
@@ -139,7 +164,7 @@ def construct_rrst(
         RRSTStalledError: if ``max_draws`` samples are drawn before the tree is complete.
     """
     samples = positive_int(samples, "samples")
-    batch = positive_int(batch, "batch")
+    batch = check_batch(batch)
     if terminal_nearest not in TERMINAL_NEAREST:
         raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
     max_draws = 100 * samples + 10_000 if max_draws is None else positive_int(max_draws, "max_draws")
@@ -166,7 +191,7 @@ def _grow(
     samples: int,
     rng: np.random.Generator,
     terminal_nearest: str,
-    batch: int,
+    batch: int | str,
     max_draws: int,
     progress: Progress | None,
 ) -> tuple[Tree, RRSTStats]:
@@ -207,7 +232,7 @@ def _grow(
                 f"({skipped} skipped because their nearest node was terminal, {reached} already "
                 f"reached by a node): g puts nearly all its mass where the tree cannot grow; {advice}"
             )
-        want = min(batch, n_total - n, max_draws - drawn)
+        want = min(round_size(batch, n), n_total - n, max_draws - drawn)
         if len(pending) < want:
             pending = np.concatenate([pending, sampler(max(_SAMPLE_BLOCK, want), rng)])
         targets, pending = pending[:want], pending[want:]

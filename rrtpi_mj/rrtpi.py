@@ -14,7 +14,7 @@ from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.particles import ParticlePdf
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
-from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, construct_rrst
+from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, check_batch, construct_rrst
 from rrtpi_mj.validation import finite_float, positive_int
 
 __all__ = ["BEST_LEAF_RULES", "RRTPI", "IterationRecord", "Progress", "Result", "best_leaf"]
@@ -228,7 +228,8 @@ class RRTPI:
         mask_terminal: V(s') = 0 at terminal s' (False: the paper code's unmasked targets).
         warm_start: start each FPE from the previous iteration's V (the first from 0).
         terminal_nearest: "live" (default) or "skip" (the paper's code); see ``construct_rrst``.
-        batch: extensions per ConstructRRST round (1 = exactly Algorithm 2).
+        batch: extensions per ConstructRRST round (1 = exactly Algorithm 2), or "auto" (a
+            round of len(tree) // 32; see ``construct_rrst``).
         best: the default best-leaf rule of the Result (see BEST_LEAF_RULES).
         bias: grow each tree from g ~ V (True, RRTPI) or from the uniform g every
             iteration (False: a baseline that asks whether the V bias is what helps).
@@ -252,7 +253,7 @@ class RRTPI:
         mask_terminal: bool = True,
         warm_start: bool = True,
         terminal_nearest: str = "live",
-        batch: int = 1,
+        batch: int | str = 1,
         best: str = "value",
         bias: bool = True,
     ) -> None:
@@ -260,7 +261,7 @@ class RRTPI:
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
         samples = positive_int(samples, "samples")
         particles = positive_int(particles, "particles")
-        batch = positive_int(batch, "batch")
+        batch = check_batch(batch)
         max_fpe_iterations = positive_int(max_fpe_iterations, "max_fpe_iterations")
         seed = positive_int(seed, "seed", minimum=0)
         if fpe_patience is not None:
@@ -292,7 +293,7 @@ class RRTPI:
         self.mask_terminal = bool(mask_terminal)
         self.warm_start = bool(warm_start)
         self.terminal_nearest = terminal_nearest
-        self.batch = int(batch)
+        self.batch = batch
         self.best = best
         if not isinstance(bias, bool | np.bool_):
             raise ConfigurationError(f"bias must be True or False, got {bias!r}")

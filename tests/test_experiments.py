@@ -203,3 +203,13 @@ def test_reached_goal_means_a_goal_node():
         record = run_job(Job("rrtpi", iterations=2, samples=400, seed=seed))
         assert (record["goal_nodes"] > 0) == (record["shortest_goal_path"] is not None)
         assert not record["tree_reached_goal"] or record["goal_nodes"] > 0
+
+
+def test_batch_is_part_of_the_job_but_not_of_old_keys():
+    exact, auto = Job("rrtpi", **TINY), Job("rrtpi", **TINY, batch="auto")
+    assert '"batch"' not in exact.key() and '"batch": "auto"' in auto.key()
+    assert Job.from_key(auto.key()) == auto and Job.from_key(exact.key()) == exact
+    with pytest.raises(ConfigurationError, match="batch"):
+        Job("rrtpi", batch=0)
+    record = run_job(auto)
+    assert record["batch"] == "auto" and record["tree_path_length"] is not None

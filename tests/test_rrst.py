@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import small_world
 
-from rrtpi_mj.domains import Terminal
+from rrtpi_mj.domains import Box, PuddleWorld, Terminal
 from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
 from rrtpi_mj.particles import ParticlePdf
 from rrtpi_mj.rrst import Tree, construct_rrst
@@ -42,7 +42,7 @@ def check_invariants(world, tree: Tree, samples: int) -> None:
 
 
 @pytest.mark.parametrize("terminal_nearest", ["skip", "live"])
-@pytest.mark.parametrize("batch", [1, 16])
+@pytest.mark.parametrize("batch", [1, 16, "auto"])
 def test_tree_invariants(controller, terminal_nearest, batch):
     world = small_world(controller)
     tree, stats = grow(world, 600, terminal_nearest=terminal_nearest, batch=batch)
@@ -56,7 +56,7 @@ def test_tree_invariants(controller, terminal_nearest, batch):
 
 
 @pytest.mark.parametrize("terminal_nearest", ["skip", "live"])
-@pytest.mark.parametrize("batch", [1, 64])
+@pytest.mark.parametrize("batch", [1, 64, "auto"])
 def test_no_duplicate_nodes(controller, terminal_nearest, batch):
     """A particle drawn again, or twice in one round, never adds a copy of a node."""
     world = small_world(controller)
@@ -165,3 +165,26 @@ def test_stall_raises_clear_error():
         construct_rrst(world, sampler, 50, np.random.default_rng(0), terminal_nearest="skip", max_draws=2000)
     tree, _ = construct_rrst(world, sampler, 5, np.random.default_rng(0), terminal_nearest="live")
     assert len(tree) == 6
+
+
+def test_auto_batch_grows_with_the_tree():
+    from rrtpi_mj.rrst import check_batch, round_size
+
+    assert [round_size("auto", n) for n in (1, 63, 64, 6400, 10**6)] == [1, 1, 2, 200, 256]
+    assert round_size(7, 10**6) == 7
+    for bad in ("big", 0, -1, 1.5):
+        with pytest.raises(ConfigurationError, match="batch"):
+            check_batch(bad)
+
+
+def test_a_fixed_batch_makes_a_bushy_tree_and_auto_does_not():
+    """The frontier advances at most one step per round: with B = 64 a 3000-node tree is shallow."""
+    world = PuddleWorld(start=(50, 50), puddles=[], goal=Box((99.9, 99.9), (100, 100)), controller="kinematic")
+    uniform = lambda n, rng: world.space.sample_uniform(n, rng)  # noqa: E731
+    depth = {}
+    for batch in (1, 64, "auto"):
+        tree, _ = construct_rrst(world, uniform, 3000, np.random.default_rng(0), batch=batch)
+        depth[batch] = int(tree.depths().max())
+    rounds_64 = 3000 // 64 + 1
+    assert depth[64] <= rounds_64, "one step of depth per round at most"
+    assert depth["auto"] > 1.5 * depth[64] and depth["auto"] > 0.6 * depth[1], depth

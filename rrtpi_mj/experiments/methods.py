@@ -51,6 +51,7 @@ class Job:
             iterations and nodes per tree; an FPE baseline's total transitions).
         seed: the run's seed.
         robot_options: more preset overrides (e.g. noise_std), as sorted (name, value) pairs.
+        batch: extensions per RRST round of the tree methods (1 = exactly Algorithm 2, or "auto").
     """
 
     method: str
@@ -61,10 +62,14 @@ class Job:
     samples: int = 15000
     seed: int = 0
     robot_options: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
+    batch: int | str = 1
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ConfigurationError(f"unknown method {self.method!r}; choose from {', '.join(METHODS)}")
+        from rrtpi_mj.rrst import check_batch
+
+        check_batch(self.batch)
         object.__setattr__(self, "robot_options", tuple(sorted((str(k), v) for k, v in self.robot_options)))
 
     @property
@@ -80,6 +85,8 @@ class Job:
         """A stable identity of the run, for the results file."""
         data = asdict(self)
         data["robot_options"] = [list(pair) for pair in self.robot_options]
+        if data["batch"] == 1:
+            del data["batch"]  # the exact algorithm keeps the keys it had before batch existed
         return json.dumps(data, sort_keys=True)
 
     @classmethod
@@ -169,7 +176,12 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
 
             regressor = ExtraTreesRegressor(n_estimators=10, min_samples_split=30, n_jobs=1)
         result = RRTPI(
-            domain, samples=job.samples, seed=job.seed, regressor=regressor, bias=job.method != "uniform"
+            domain,
+            samples=job.samples,
+            seed=job.seed,
+            regressor=regressor,
+            bias=job.method != "uniform",
+            batch=job.batch,
         ).run(job.iterations)
         value = result.values[-1]
         record.update(
