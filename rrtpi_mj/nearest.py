@@ -132,17 +132,26 @@ class GrowingKDTree:
         n_q = len(queries)
         best_d = np.full(n_q, np.inf)
         best_i = np.zeros(n_q, dtype=np.int64)
-        shifted = np.ascontiguousarray((queries[None, :, :] + self._shifts[:, None, :]).reshape(-1, self.dim))
         n_s = len(self._shifts)
-        for start, _end, tree in self._levels:
-            dist, idx = tree.query(shifted, k=1)
-            dist = dist.reshape(n_s, n_q)
-            which = dist.argmin(axis=0)
-            d = dist[which, np.arange(n_q)]
-            i = idx.reshape(n_s, n_q)[which, np.arange(n_q)].astype(np.int64) + start
-            better = d < best_d
-            best_d = np.where(better, d, best_d)
-            best_i = np.where(better, i, best_i)
+        if n_s == 1:  # nothing wraps: query the points themselves (the common, fast case)
+            shifted = np.ascontiguousarray(queries)
+            for start, _end, tree in self._levels:
+                d, i = tree.query(shifted, k=1)
+                better = d < best_d
+                best_d = np.where(better, d, best_d)
+                best_i = np.where(better, i.astype(np.int64) + start, best_i)
+        else:
+            shifted = np.ascontiguousarray((queries[None, :, :] + self._shifts[:, None, :]).reshape(-1, self.dim))
+            columns = np.arange(n_q)
+            for start, _end, tree in self._levels:
+                dist, idx = tree.query(shifted, k=1)
+                dist = dist.reshape(n_s, n_q)
+                which = dist.argmin(axis=0)
+                d = dist[which, columns]
+                i = idx.reshape(n_s, n_q)[which, columns].astype(np.int64) + start
+                better = d < best_d
+                best_d = np.where(better, d, best_d)
+                best_i = np.where(better, i, best_i)
         lo = self._indexed_end
         if lo < self._n:
             buf = self._points[lo : self._n]

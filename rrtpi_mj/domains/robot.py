@@ -15,6 +15,7 @@ therefore only builds its model, its controller and its workspace map.
 from __future__ import annotations
 
 import abc
+import functools
 import inspect
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, TypeVar
@@ -220,10 +221,34 @@ class Robot(Domain):
                 segments[row] = offset + seg[0] if seg[0] >= 0 else -1
         return Stop(next_states, codes, segments)
 
+    @functools.cached_property
+    def _region_boxes(self) -> np.ndarray:
+        """(R, 2, 2) every region's bounding box (lo, hi), in ``regions`` order."""
+        return np.array([np.asarray(region.bounds(), dtype=float) for region, _ in self.regions]).reshape(-1, 2, 2)
+
     def _first_entry(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One pass of ``stop_at_regions``: next states, codes, entry segments, grazed segments."""
-        regions = self.regions
         points = self.workspace(path)
+        # Most motions are far from every region: find those whose bounding box meets one, in
+        # one vectorised test, and run the exact tests on them alone.
+        boxes = self._region_boxes
+        lo, hi = points.min(axis=1), points.max(axis=1)
+        near = np.all((hi[:, None, :] > boxes[None, :, 0, :]) & (lo[:, None, :] < boxes[None, :, 1, :]), axis=2)
+        near_rows = np.flatnonzero(near.any(axis=1))
+        n = len(path)
+        next_states = path[:, -1].copy()
+        codes = np.zeros(n, dtype=np.int8)
+        segments = np.full(n, -1)
+        grazed = np.full(n, -1)
+        if len(near_rows):
+            sub = self._exact_entry(path[near_rows], points[near_rows])
+            next_states[near_rows], codes[near_rows], segments[near_rows], grazed[near_rows] = sub
+        return next_states, codes, segments, grazed
+
+    def _exact_entry(
+        self, path: np.ndarray, points: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        regions = self.regions
         # Region i is coded i + 1, so that the check below tests the very region entered.
         entry = first_region_entry(points, [r for r, _ in regions], list(range(1, len(regions) + 1)))
         kinds = np.array([0, *(int(c) for _, c in regions)], dtype=np.int8)
@@ -268,18 +293,25 @@ class Robot(Domain):
     def _motion_in_bounds(self, states: np.ndarray, path: np.ndarray) -> np.ndarray:
         """(B,) whether each motion stays within the bounds (plus slack) of the coordinates
         that do not wrap, and turns each wrapped one by less than a full period."""
+        low, high, wrap, period = self._motion_limits
+        if not wrap.any():
+            return np.all((path >= low) & (path <= high), axis=(1, 2))
+        bounded = (path >= low) & (path <= high)
+        turned = np.abs(path - states[:, None, :]) < period
+        return np.all(np.where(wrap, turned, bounded), axis=(1, 2))
+
+    @functools.cached_property
+    def _motion_limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         slack = self.BOUNDS_SLACK * self.step
         wrap = np.asarray(self.space.wrap)
         low, high = np.asarray(self.space.low) - slack, np.asarray(self.space.high) + slack
-        bounded = (path >= low) & (path <= high)
-        turned = np.abs(path - states[:, None, :]) < np.where(wrap, self.space.period, np.inf)
-        return np.all(np.where(wrap, turned, bounded), axis=(1, 2))
+        return low, high, wrap, np.where(wrap, self.space.period, np.inf)
 
-    @property
+    @functools.cached_property
     def _low_free(self) -> np.ndarray:
         return np.where(self.space.wrap, -np.inf, self.space.low)
 
-    @property
+    @functools.cached_property
     def _high_free(self) -> np.ndarray:
         return np.where(self.space.wrap, np.inf, self.space.high)
 
