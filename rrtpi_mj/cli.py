@@ -493,7 +493,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("rrtpi-mj: error: out of memory; use fewer --samples or --particles", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("rrtpi-mj: interrupted; nothing was written", file=sys.stderr)
+        print(
+            "rrtpi-mj: interrupted; a run directory, video or figure is written only once complete "
+            "(a sweep keeps its finished runs in results.jsonl and resumes from them)",
+            file=sys.stderr,
+        )
         return 130
     parser.error(f"unknown command {args.command!r}")
     return 2  # pragma: no cover
