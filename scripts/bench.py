@@ -187,7 +187,7 @@ def fpe_cost(world, nodes: int, iterations: int = 30) -> dict:
     result = fitted_policy_evaluation(
         data, gamma=0.9, tolerance=0.0, patience=None, max_iterations=iterations, random_state=0
     )
-    per_iteration = (time.perf_counter() - started) / iterations
+    per_iteration = (time.perf_counter() - started) / result.iterations
     targets = data.rewards + 0.9 * np.where(data.terminal, 0.0, result.value(data.next_states))
     started = time.perf_counter()
     for _ in range(5):
@@ -235,7 +235,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes: a fast check of the script")
     parser.add_argument("--skip-reproduction", action="store_true", help="skip the 2-minute reproduction")
-    parser.add_argument("--batch", type=int, default=256, help="the batched runs' batch (default 256)")
+    parser.add_argument(
+        "--batch",
+        type=lambda t: t if t == "auto" else int(t),
+        default=256,
+        help="the batched runs' batch (default 256)",
+    )
     parser.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
     args = parser.parse_args(argv)
     sizes = [1000, 10000] if args.quick else [1000, 10000, 100000, 1000000]
@@ -292,22 +297,28 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     pd_batched = out["pd"][1]["nodes_per_second"]
+    kin = {row["nodes"]: row for row in out["kinematic"]}
+    largest, smallest = max(kin), min(kin)
     targets = {
         "pd growth / physics limit (>= 0.70)": pd_batched / out["physics"]["extensions_per_second"],
-        "cost per node at the largest size / at 1e3 (<= 2)": out["kinematic"][-1]["us_per_node"]
-        / out["kinematic"][0]["us_per_node"],
+        # Marginal costs (the last tenth of the growth): the average of a small tree is
+        # inflated by start-up costs, which would flatter the ratio.
+        f"marginal cost per node at {largest:.0e} / at {smallest:.0e} nodes (<= 2)": kin[largest][
+            "marginal_us_per_node"
+        ]
+        / kin[smallest]["marginal_us_per_node"],
         "peak MB of the largest tree (< 200)": out["memory"]["peak_mb"],
     }
+    if 10000 in kin and largest > 10000:
+        targets[f"marginal cost per node at {largest:.0e} / at 1e+04 nodes"] = (
+            kin[largest]["marginal_us_per_node"] / kin[10000]["marginal_us_per_node"]
+        )
     if "ompl_control" in out:
         targets["pd growth / OMPL control::RRT (>= 2.5)"] = pd_batched / out["ompl_control"]["nodes_per_second"]
-        best_kinematic = (
-            max(r["nodes_per_second"] for r in out["kinematic"] if r["nodes"] >= 100000)
-            if not args.quick
-            else out["kinematic"][-1]["nodes_per_second"]
-        )
-        targets["kinematic growth at >= 1e5 nodes / OMPL geometric RRT (>= 1)"] = (
-            best_kinematic / out["ompl_geometric"]["nodes_per_second"]
-        )
+        for n in sorted(kin):
+            targets[f"kinematic growth at {n:.0e} nodes / OMPL geometric RRT (>= 1)"] = (
+                kin[n]["nodes_per_second"] / out["ompl_geometric"]["nodes_per_second"]
+            )
     if "reproduction" in out:
         targets["reproduction seconds, batch 1 (< 60)"] = out["reproduction"][0]["seconds"]
         targets["reproduction seconds, batch auto (< 60)"] = out["reproduction"][1]["seconds"]

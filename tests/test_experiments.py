@@ -213,3 +213,11 @@ def test_batch_is_part_of_the_job_but_not_of_old_keys():
         Job("rrtpi", batch=0)
     record = run_job(auto)
     assert record["batch"] == "auto" and record["tree_path_length"] is not None
+
+
+def test_job_batch_is_normalised():
+    assert Job("rrtpi", batch=2.0).key() == Job("rrtpi", batch=2).key()
+    assert Job("rrtpi", batch=np.int64(4)).batch == 4 and isinstance(Job("rrtpi", batch=np.int64(4)).batch, int)
+    for bad in (True, "AUTO", 0, 1.5):
+        with pytest.raises(ConfigurationError, match="batch"):
+            Job("rrtpi", batch=bad)

@@ -305,3 +305,28 @@ def test_two_samples_only():
     entry = first_region_entry(np.array([[[-1.0, 0.5], [2.0, 0.5]]]), [BOX], [1])
     assert entry.segment.tolist() == [0]
     assert entry.t[0] == pytest.approx(0.5)
+
+
+def test_entry_on_the_computed_box_edge_is_not_missed():
+    """Review find: contains() can accept a point that lies exactly on the computed bounding
+    box's edge; the prefilter of first_region_entry must not skip it."""
+    from rrtpi_mj.domains.base import first_region_entry
+    from rrtpi_mj.regions import Capsule, Disc
+
+    disc = Disc((-0.15, 0.10), 0.015)
+    assert disc.contains(np.array([[-0.135, 0.1]]))[0]
+    entry = first_region_entry(np.array([[[-0.13, 0.1], [-0.135, 0.1]]]), [disc], [1])
+    assert entry.segment[0] == 0 and entry.code[0] == 1
+    cap = Capsule((1, 7), (3, 9), 0.7)
+    path = np.array([[[3.0, 9.8], [3.0, 9.7]]])
+    if cap.contains(path[0, 1:])[0]:
+        assert first_region_entry(path, [cap], [2]).code[0] == 2
+
+
+def test_finite_segments_before_a_nan_are_still_tested():
+    from rrtpi_mj.domains.base import first_region_entry
+    from rrtpi_mj.regions import Box
+
+    path = np.array([[[0.0, 0.5], [2.0, 0.5], [np.nan, np.nan]]])
+    entry = first_region_entry(path, [Box((1, 0), (3, 1))], [1])
+    assert entry.segment[0] == 0 and entry.code[0] == 1

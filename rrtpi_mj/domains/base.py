@@ -20,6 +20,7 @@ __all__ = [
     "Terminal",
     "Transition",
     "first_region_entry",
+    "padded_bounds",
 ]
 
 
@@ -188,6 +189,14 @@ class RegionEntry(NamedTuple):
     code: np.ndarray
 
 
+def padded_bounds(region: Region) -> tuple[np.ndarray, np.ndarray]:
+    """The region's bounding box, widened by a few ulps: ``contains`` works in floating point
+    and can accept a point that lies exactly on the computed box's edge."""
+    lo, hi = (np.asarray(b, dtype=float) for b in region.bounds())
+    pad = 1e-9 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))
+    return lo - pad, hi + pad
+
+
 def first_region_entry(path: np.ndarray, regions: Sequence[Region], codes: Sequence[int]) -> RegionEntry:
     """The first entry of each motion into any of ``regions``, tested on every segment.
 
@@ -206,9 +215,10 @@ def first_region_entry(path: np.ndarray, regions: Sequence[Region], codes: Seque
     best_code = np.zeros(len(p0_all), dtype=np.int8)
     # Only motions whose bounding box meets a region's can enter it: the exact segment test
     # runs on those motions' segments alone (most motions are far from every region).
-    low, high = path.min(axis=1), path.max(axis=1)  # (B, 2); NaN rows compare False: skipped
+    # fmin/fmax ignore NaN, so the finite segments before a NaN are still tested.
+    low, high = np.fmin.reduce(path, axis=1), np.fmax.reduce(path, axis=1)
     for region, code in zip(regions, codes, strict=True):
-        r_lo, r_hi = region.bounds()
+        r_lo, r_hi = padded_bounds(region)
         near = np.flatnonzero(np.all((high > r_lo) & (low < r_hi), axis=1))
         if not len(near):
             continue

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 
-from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry
+from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry, padded_bounds
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.regions import Region, region_from_dict
 from rrtpi_mj.validation import finite_float
@@ -72,7 +72,9 @@ class Robot(Domain):
 
     Subclasses set, in their constructor: ``space``, ``start``, ``gamma``, ``min_move``,
     ``goal``, ``hazards``, ``model``, ``controller``, ``controller_name``, ``step`` and the
-    three rewards (``_set_rewards``); and implement ``workspace``. Class attributes name the
+    three rewards (``_set_rewards``); and implement ``workspace``. A robot is immutable once
+    built (its region boxes and bounds are cached on first use): for other regions or
+    options, build a new one (``with_options``). Class attributes name the
     robot for the command line and list its presets and controllers.
     """
 
@@ -224,7 +226,7 @@ class Robot(Domain):
     @functools.cached_property
     def _region_boxes(self) -> np.ndarray:
         """(R, 2, 2) every region's bounding box (lo, hi), in ``regions`` order."""
-        return np.array([np.asarray(region.bounds(), dtype=float) for region, _ in self.regions]).reshape(-1, 2, 2)
+        return np.array([padded_bounds(region) for region, _ in self.regions]).reshape(-1, 2, 2)
 
     def _first_entry(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One pass of ``stop_at_regions``: next states, codes, entry segments, grazed segments."""
@@ -232,7 +234,7 @@ class Robot(Domain):
         # Most motions are far from every region: find those whose bounding box meets one, in
         # one vectorised test, and run the exact tests on them alone.
         boxes = self._region_boxes
-        lo, hi = points.min(axis=1), points.max(axis=1)
+        lo, hi = np.fmin.reduce(points, axis=1), np.fmax.reduce(points, axis=1)  # NaN-tolerant
         near = np.all((hi[:, None, :] > boxes[None, :, 0, :]) & (lo[:, None, :] < boxes[None, :, 1, :]), axis=2)
         near_rows = np.flatnonzero(near.any(axis=1))
         n = len(path)

@@ -69,7 +69,8 @@ class Job:
             raise ConfigurationError(f"unknown method {self.method!r}; choose from {', '.join(METHODS)}")
         from rrtpi_mj.rrst import check_batch
 
-        check_batch(self.batch)
+        batch = check_batch(self.batch)
+        object.__setattr__(self, "batch", batch if batch == "auto" else int(batch))
         object.__setattr__(self, "robot_options", tuple(sorted((str(k), v) for k, v in self.robot_options)))
 
     @property
