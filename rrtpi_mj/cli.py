@@ -406,7 +406,7 @@ class _ProgressBar:
 def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from rrtpi_mj.domains import robot_class
     from rrtpi_mj.rrtpi import RRTPI
-    from rrtpi_mj.run_directory import check_output_dir, write_run
+    from rrtpi_mj.run_directory import check_output_dir, optimal_length, write_run
 
     name = args.robot
     out = args.out or Path("runs") / f"{name}-{args.preset}-{args.controller}-seed{args.seed}"
@@ -438,10 +438,8 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
     wall = time.perf_counter() - started
     rollout = result.rollout(seed=args.seed)
     extra = {"robot": name, "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
-    write_run(result, out, force=args.force, figures=not args.no_figures, extra=extra, rollout=rollout)
-    from rrtpi_mj.run_directory import optimal_length
-
     optimum = optimal_length(world)
+    write_run(result, out, force=args.force, figures=not args.no_figures, extra=extra, rollout=rollout, optimum=optimum)
 
     def ratio(length: float) -> str:
         return f" ({length / optimum:.3f} x the optimum {optimum:.2f})" if optimum else ""

@@ -74,10 +74,17 @@ def optimal_length(domain: Any) -> float | None:
         return None
 
 
-def run_summary(result: Result, *, rollout: Any | None = None) -> dict[str, Any]:
+_UNSET: Any = object()
+
+
+def run_summary(result: Result, *, rollout: Any | None = None, optimum: float | None = _UNSET) -> dict[str, Any]:
     """The JSON-able metrics of a Result: its config, the best path under every rule (with its
-    ratio to the optimum where there is one), the closed-loop rollout if given, the history."""
-    optimum = optimal_length(result.domain)
+    ratio to the optimum where there is one), the closed-loop rollout if given, the history.
+
+    ``optimum``: the optimal path's length if the caller has it (None: there is none);
+    computed with ``optimal_length`` when not given."""
+    if optimum is _UNSET:
+        optimum = optimal_length(result.domain)
     best = {}
     for rule in BEST_LEAF_RULES:
         length = result.path_length(rule)
@@ -128,6 +135,7 @@ def write_run(
     figures: bool = True,
     extra: dict[str, Any] | None = None,
     rollout: Any | None = None,
+    optimum: float | None = _UNSET,
 ) -> Path:
     """Write a run directory; nothing is left behind if writing fails.
 
@@ -141,6 +149,7 @@ def write_run(
         figures: also write tree.png, value.png and best_path.png.
         extra: more JSON-able fields for metrics.json (e.g. the command line).
         rollout: the closed-loop policy's Rollout, to record with the tree path.
+        optimum: see ``run_summary``.
 
     Returns:
         ``out_dir`` as a Path.
@@ -153,7 +162,7 @@ def write_run(
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     trash: Path | None = None
     try:
-        metrics = {**(extra or {}), **run_summary(result, rollout=rollout)}
+        metrics = {**(extra or {}), **run_summary(result, rollout=rollout, optimum=optimum)}
         with open(staging / "metrics.json", "w") as fh:
             json.dump(metrics, fh, indent=2, default=_json_default)
             fh.write("\n")

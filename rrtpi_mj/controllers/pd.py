@@ -45,7 +45,7 @@ class PDController(LocalController):
         model: mujoco.MjModel,
         space: StateSpace,
         step: float,
-        qpos_adr: Sequence[int],
+        qpos_adr: Sequence[int] | np.ndarray,
         *,
         horizon: int = 30,
         noise_std: float = 0.0,

@@ -138,30 +138,19 @@ class PuddleWorld(Robot):
         self, controller: Any, step: float | None, noise_std: float | None, horizon: int | None
     ) -> tuple[LocalController, str]:
         """The local controller, refusing options that the chosen one would ignore."""
-        if isinstance(controller, LocalController):
-            for name, value in (("step", step), ("noise_std", noise_std), ("horizon", horizon)):
-                if value is not None:
-                    raise ConfigurationError(
-                        f"{name} is set by the LocalController instance you passed; set it there, not here"
-                    )
-            return controller, type(controller).__name__
-        if controller not in CONTROLLERS:
-            raise ConfigurationError(
-                f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)} or pass a LocalController"
-            )
-        step = 1.0 if step is None else finite_float(step, "step")
-        if step <= 0:
-            raise ConfigurationError(f"step must be positive, got {step!r}")
+        given = self._passed_controller(controller, step, noise_std, horizon)
+        if given is not None:
+            return given, type(given).__name__
+        step = self._checked_step(step, 1.0)
         if controller == "kinematic":
             if noise_std:
                 raise ConfigurationError("noise_std needs controller='pd'; the kinematic controller is deterministic")
             if horizon is not None:
                 raise ConfigurationError("horizon needs controller='pd'; the kinematic controller has no physics")
             return KinematicController(self.space, step), "kinematic"
-        qpos_adr = [self.model.joint(name).qposadr[0] for name in ("root_x", "root_y")]
         noise = 0.0 if noise_std is None else finite_float(noise_std, "noise_std")
         return PDController(
-            self.model, self.space, step, qpos_adr, horizon=30 if horizon is None else horizon, noise_std=noise
+            self.model, self.space, step, self.qpos_adr, horizon=30 if horizon is None else horizon, noise_std=noise
         ), "pd"
 
     @property

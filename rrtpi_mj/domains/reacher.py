@@ -202,24 +202,13 @@ class Reacher(Robot):
     def _make_controller(
         self, controller: Any, step: float | None, noise_std: float | None, horizon: int | None
     ) -> tuple[LocalController, str]:
-        if isinstance(controller, LocalController):
-            for name, value in (("step", step), ("noise_std", noise_std), ("horizon", horizon)):
-                if value is not None:
-                    raise ConfigurationError(
-                        f"{name} is set by the LocalController instance you passed; set it there, not here"
-                    )
-            return controller, type(controller).__name__
-        if controller not in CONTROLLERS:
-            raise ConfigurationError(
-                f"unknown controller {controller!r}; choose one of {', '.join(CONTROLLERS)} or pass a LocalController"
-            )
-        default_step = PD_STEP if controller == "pd" else MINK_STEP
-        step = default_step if step is None else finite_float(step, "step")
-        if step <= 0:
-            raise ConfigurationError(f"step must be positive, got {step!r}")
+        given = self._passed_controller(controller, step, noise_std, horizon)
+        if given is not None:
+            return given, type(given).__name__
+        step = self._checked_step(step, PD_STEP if controller == "pd" else MINK_STEP)
         noise = 0.0 if noise_std is None else finite_float(noise_std, "noise_std")
         horizon = HORIZON if horizon is None else positive_int(horizon, "horizon")
-        qpos_adr = [int(self.model.joint(n).qposadr[0]) for n in JOINTS]
+        qpos_adr = self.qpos_adr
         if controller == "pd":
             return PDController(self.model, self.space, step, qpos_adr, horizon=horizon, noise_std=noise), "pd"
         from rrtpi_mj.controllers.mink_ik import MinkIKController  # imports mink: only when used

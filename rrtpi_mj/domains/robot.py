@@ -139,6 +139,35 @@ class Robot(Domain):
             raise ConfigurationError(f"unknown {cls.__name__} option(s) {unknown}; the options are {sorted(known)}")
         return cls(**{**cls.PRESETS[name], **overrides})
 
+    def _passed_controller(
+        self, controller: Any, step: float | None, noise_std: float | None, horizon: int | None
+    ) -> LocalController | None:
+        """A LocalController instance the caller passed (refusing the options it would ignore),
+        or None after checking that ``controller`` names one of ``CONTROLLERS``."""
+        from rrtpi_mj.controllers.base import LocalController
+
+        if isinstance(controller, LocalController):
+            for name, value in (("step", step), ("noise_std", noise_std), ("horizon", horizon)):
+                if value is not None:
+                    raise ConfigurationError(
+                        f"{name} is set by the LocalController instance you passed; set it there, not here"
+                    )
+            return controller
+        if controller not in self.CONTROLLERS:
+            raise ConfigurationError(
+                f"unknown controller {controller!r}; choose one of {', '.join(self.CONTROLLERS)} "
+                "or pass a LocalController"
+            )
+        return None
+
+    @staticmethod
+    def _checked_step(step: float | None, default: float) -> float:
+        """The controller's step: ``default`` when unset, else a positive finite number."""
+        value = default if step is None else finite_float(step, "step")
+        if value <= 0:
+            raise ConfigurationError(f"step must be positive, got {step!r}")
+        return value
+
     def _set_rewards(self, step: float, goal: float, hazard: float) -> None:
         self.step_reward = finite_float(step, "step_reward")
         self.goal_reward = finite_float(goal, "goal_reward")
