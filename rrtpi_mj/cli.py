@@ -54,6 +54,14 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _noise_levels(text: str) -> tuple[float, ...]:
+    """An argparse type: one or more noise levels >= 0, comma-separated."""
+    levels = tuple(_non_negative_float(part.strip()) for part in text.split(",") if part.strip())
+    if not levels:
+        raise argparse.ArgumentTypeError(f"expected numbers >= 0 separated by commas, got {text!r}")
+    return tuple(dict.fromkeys(levels))
+
+
 def _batch(text: str) -> int | str:
     """An argparse type: a positive integer or "auto"."""
     if text == "auto":
@@ -216,15 +224,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     figures.add_argument("--quick", action="store_true", help="a tenth of the samples: a fast preview")
 
+    from rrtpi_mj.domains import ROBOTS, robot_class
     from rrtpi_mj.experiments.methods import METHODS
 
     reproduce = commands.add_parser(
         "reproduce",
         help="the paper's Section 5: 1 x 15000 against 5 x 3000 samples over seeds",
-        description="RRTPI on the paper preset, 1 iteration x 15000 samples against 5 x 3000, each over "
-        "--runs seeds; writes results.jsonl (resumable), summary.md, summary.csv and plot.png.",
+        description="RRTPI on the paper preset (or --robot/--preset), 1 iteration x 15000 samples against "
+        "5 x 3000 (--total), each over --runs seeds, for each --methods and --noise-std level; writes "
+        "results.jsonl (resumable), summary.md, summary.csv and plot.png.",
     )
     reproduce.add_argument("--runs", type=_positive_int, default=15, help="seeds per configuration (default 15)")
+    reproduce.add_argument("--robot", choices=sorted(ROBOTS), default="puddle", help="the robot (default puddle)")
+    reproduce.add_argument("--preset", default=None, help="the robot's preset (default paper for the puddle world)")
+    reproduce.add_argument(
+        "--total", type=_positive_int, default=15000, help="transitions N: 1 x N against 5 x N/5 (default 15000)"
+    )
+    reproduce.add_argument(
+        "--methods",
+        default="rrtpi",
+        help="comma-separated tree methods (default rrtpi; rrtpi-star adds RRST* rewiring)",
+    )
     compare = commands.add_parser(
         "compare",
         help="RRTPI against its baselines at the same numbers of transitions",
@@ -240,13 +260,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--methods", default=",".join(METHODS), help=f"comma-separated, from {', '.join(METHODS)} (default all)"
     )
     for sub, default_out in ((reproduce, "runs/reproduce"), (compare, "runs/compare")):
+        controllers = sorted({c for name in ROBOTS for c in robot_class(name).CONTROLLERS})
         sub.add_argument(
             "--controller",
-            choices=("kinematic", "pd"),
-            default="kinematic",
-            help="kinematic: the faithful reproduction (default); pd: the same in MuJoCo physics",
+            choices=controllers,
+            default=None,
+            help="puddle: kinematic, the faithful reproduction (default), or pd, the same in MuJoCo physics; "
+            "reacher: pd (default) or mink",
         )
-        sub.add_argument("--noise-std", type=_non_negative_float, default=0.0, help="pd setpoint noise (default 0)")
+        sub.add_argument(
+            "--noise-std",
+            type=_noise_levels,
+            default=(0.0,),
+            help="setpoint noise of a physics controller; several levels comma-separated, each its own rows "
+            "(default 0)",
+        )
         sub.add_argument(
             "--batch",
             type=_batch,
@@ -264,20 +292,50 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from rrtpi_mj.domains import PuddleWorld
+    from rrtpi_mj.domains import robot_class
     from rrtpi_mj.errors import ConfigurationError
-    from rrtpi_mj.experiments.reproduce import PAPER, compare_jobs, reproduce_jobs, run_experiment
+    from rrtpi_mj.experiments.methods import METHODS, TREE_METHODS
+    from rrtpi_mj.experiments.reproduce import PAPER, compare_jobs, configs_for, reproduce_jobs, run_experiment
 
-    robot_options = (("noise_std", args.noise_std),) if args.noise_std else ()
-    PuddleWorld.preset("paper", controller=args.controller, **dict(robot_options))  # bad options fail here, once
-    suffix = args.controller + (f"-noise{args.noise_std:g}" if args.noise_std else "")
+    robot = getattr(args, "robot", "puddle")
+    cls = robot_class(robot)
+    preset = getattr(args, "preset", None) or cls.DEFAULT_PRESET
+    controller = args.controller or ("kinematic" if robot == "puddle" else cls.CONTROLLERS[0])
+    levels = args.noise_std
+    for noise in levels:  # bad options fail here, once
+        cls.preset(preset, controller=controller, **({"noise_std": noise} if noise else {}))
+    noise_part = "-noise" + "_".join(f"{x:g}" for x in levels) if levels != (0.0,) else ""
+    suffix = ("" if robot == "puddle" else f"{robot}-{preset}-") + controller + noise_part
     suffix += f"-batch{args.batch}" if args.batch != 1 else ""
+    where = "paper preset" if (robot, preset) == ("puddle", "paper") else f"{robot} {preset} preset"
+    noise_title = f", setpoint noise {', '.join(f'{x:g}' for x in levels)}" if levels != (0.0,) else ""
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    allowed = TREE_METHODS if args.command == "reproduce" else METHODS
+    bad = [m for m in methods if m not in allowed]
+    if bad or not methods:
+        raise ConfigurationError(
+            f"--methods must be a comma-separated list from {', '.join(allowed)}, got {args.methods!r}"
+        )
     if args.command == "reproduce":
-        jobs = reproduce_jobs(args.runs, args.controller, robot_options=robot_options, batch=args.batch)
-        title = f"Reproduction, paper preset, {args.controller} controller, {args.runs} runs"
+        configs = configs_for(args.total)
+        jobs = reproduce_jobs(
+            args.runs,
+            controller,
+            configs,
+            methods=methods,
+            noise_levels=levels,
+            robot=robot,
+            preset=preset,
+            batch=args.batch,
+        )
+        title = f"Reproduction, {where}, {controller} controller{noise_title}, {args.runs} runs"
         title += f", batch {args.batch}" if args.batch != 1 else ""
+        if args.total != 15000:
+            suffix += f"-total{args.total}"
+        if methods != ["rrtpi"]:
+            suffix += "-" + "-".join(methods)
         out = args.out or Path(f"runs/reproduce-{suffix}")
-        kind, paper = "configurations", PAPER
+        kind, paper = "configurations", PAPER if (robot, preset, args.total) == ("puddle", "paper", 15000) else None
     else:
         try:
             budgets = [int(b) for b in args.budgets.split(",") if b.strip()]
@@ -285,9 +343,19 @@ def _experiment(args: argparse.Namespace) -> int:
             raise ConfigurationError(f"--budgets must be integers separated by commas, got {args.budgets!r}") from None
         if not budgets or min(budgets) < 5:
             raise ConfigurationError(f"--budgets must be integers >= 5, got {args.budgets!r}")
-        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-        jobs = compare_jobs(args.runs, args.controller, budgets, methods, robot_options=robot_options, batch=args.batch)
-        title = f"Baselines, paper preset, {args.controller} controller, {args.runs} runs per point"
+        jobs = [
+            job
+            for noise in levels
+            for job in compare_jobs(
+                args.runs,
+                controller,
+                budgets,
+                methods,
+                robot_options=(("noise_std", noise),) if noise else (),
+                batch=args.batch,
+            )
+        ]
+        title = f"Baselines, {where}, {controller} controller{noise_title}, {args.runs} runs per point"
         out = args.out or Path(f"runs/compare-{suffix}")
         kind, paper = "samples", None
     started = time.perf_counter()

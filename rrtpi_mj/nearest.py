@@ -167,3 +167,40 @@ class GrowingKDTree:
             best_d = np.where(better, d, best_d)
             best_i = np.where(better, j + lo, best_i)
         return best_d, best_i
+
+    def query_radius(self, point: np.ndarray, radius: float, *, k: int = 16) -> np.ndarray:
+        """The insertion ids of every point within ``radius`` (wrapped distance, inclusive) of one point.
+
+        Args:
+            point: (d,) the query point.
+            radius: the radius, >= 0.
+            k: neighbours asked of each k-d tree level at first (doubled while a level is full).
+
+        Returns:
+            (m,) int64 ids, sorted, without repeats.
+        """
+        if self._n == 0:
+            return np.empty(0, dtype=np.int64)
+        query = np.asarray(point, dtype=float).reshape(self.dim)
+        radius = float(radius)
+        shifted = np.ascontiguousarray(query[None, :] + self._shifts)
+        found: list[np.ndarray] = []
+        for start, end, tree in self._levels:
+            kk = min(k, end - start)
+            while True:
+                # distance_upper_bound is exclusive: nudge it so points exactly at the radius count.
+                d, i = tree.query(shifted, k=kk, distance_upper_bound=np.nextafter(radius, np.inf))
+                d, i = d.reshape(len(shifted), kk), i.reshape(len(shifted), kk)
+                if kk == end - start or not np.isfinite(d[:, -1]).any():
+                    break
+                kk = min(2 * kk, end - start)
+            found.append(i[np.isfinite(d) & (d <= radius)].astype(np.int64) + start)
+        lo = self._indexed_end
+        if lo < self._n:
+            diff = self._points[lo : self._n] - query
+            if len(self._shifts) > 1:
+                wrap = np.isfinite(self.period)
+                p = np.where(wrap, self.period, 1.0)
+                diff = np.where(wrap, diff - p * np.floor(diff / p + 0.5), diff)
+            found.append(np.flatnonzero(np.einsum("nd,nd->n", diff, diff) <= radius * radius) + lo)
+        return np.unique(np.concatenate(found)) if found else np.empty(0, dtype=np.int64)

@@ -14,7 +14,8 @@ from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
 from rrtpi_mj.fpe import Experience
 from rrtpi_mj.nearest import GrowingKDTree
-from rrtpi_mj.validation import positive_int
+from rrtpi_mj.rewire import Rewirer, RewireStats, check_rewire_factor, topological_order
+from rrtpi_mj.validation import finite_float, positive_int
 
 __all__ = ["TERMINAL_NEAREST", "RRSTStats", "Tree", "construct_rrst"]
 
@@ -41,12 +42,18 @@ class Tree:
         parents: (N,) int64 parent of each node, -1 for the root.
         rewards: (N,) reward of the transition into each node (0 for the root).
         terminal: (N,) int8 Terminal code of each node; terminal nodes have no children.
+        arrivals: (N, d) where the simulated edge into each node ended, or None when that is
+            the node's state for every node. Only RRST* connections (``rewire=True``) differ:
+            they are accepted when they end within a tolerance of the node.
+
+    Parents precede children (``parents[i] < i``).
     """
 
     states: np.ndarray
     parents: np.ndarray
     rewards: np.ndarray
     terminal: np.ndarray
+    arrivals: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.states)
@@ -67,12 +74,20 @@ class Tree:
             depth[i] = depth[self.parents[i]] + 1
         return depth
 
+    def costs(self) -> np.ndarray:
+        """(N,) the cost of each node: the negative accumulated reward of its tree path."""
+        cost = np.zeros(len(self))
+        for i in range(1, len(self)):
+            cost[i] = cost[self.parents[i]] - self.rewards[i]
+        return cost
+
     def experience(self) -> Experience:
-        """D: one (parent state, child state, reward, child terminal) tuple per edge."""
+        """D: one (parent state, simulated end state, reward, child terminal) tuple per edge."""
         child = np.arange(1, len(self))
+        ends = self.states if self.arrivals is None else self.arrivals
         return Experience(
             states=self.states[self.parents[child]],
-            next_states=self.states[child],
+            next_states=ends[child],
             rewards=self.rewards[child],
             terminal=self.terminal[child] != Terminal.NONE,
         )
@@ -90,6 +105,7 @@ class RRSTStats(NamedTuple):
         failed_extensions: extensions not added because they did not move, diverged, or
             ended within ``min_move`` of an existing node.
         seconds: wall time.
+        rewire: RRST*'s connection counters (None without ``rewire``).
     """
 
     samples_drawn: int
@@ -97,6 +113,7 @@ class RRSTStats(NamedTuple):
     already_reached: int
     failed_extensions: int
     seconds: float
+    rewire: RewireStats | None = None
 
 
 #: batch="auto": a round extends len(tree) // AUTO_BATCH_DIVISOR nodes, at most AUTO_BATCH_MAX
@@ -130,6 +147,9 @@ def construct_rrst(
     batch: int | str = 1,
     max_draws: int | None = None,
     progress: Progress | None = None,
+    rewire: bool = False,
+    rewire_factor: float = 1.1,
+    connect_tolerance: float | None = None,
 ) -> tuple[Tree, RRSTStats]:
     """Grow a tree of ``samples`` new nodes from ``domain.start``, sampling targets from g.
 
@@ -149,6 +169,14 @@ def construct_rrst(
     TERMINAL_NEAREST for why it is not the default). Either way ``samples`` counts nodes
     added, so the tree ends with ``samples + 1`` nodes.
 
+    ``rewire=True`` makes it RRST* (``rrtpi_mj.rewire``): each new node takes the cheapest
+    parent within r(n) = min(rewire_factor * gamma_RRT* * (log n / n)^(1/d), step), and the
+    nodes within r(n) that it reaches more cheaply are rewired through it. Every connection
+    is simulated by ``domain.extend`` from the parent's state, and kept only if it ends
+    within ``connect_tolerance`` of its node, in the node's terminal class; its simulated
+    end is the edge's next state in D (``Tree.arrivals``). The nodes are renumbered
+    breadth-first at the end so that parents still precede children.
+
     Args:
         domain: the generative model.
         sampler: draws (n, d) samples from g with the given generator.
@@ -158,6 +186,10 @@ def construct_rrst(
         batch: extensions per round, >= 1, or "auto" (see above).
         max_draws: give up after this many samples (default 100 per node plus 10000).
         progress: called as progress(nodes_added, samples) now and then.
+        rewire: RRST* connections (see above).
+        rewire_factor: gamma_rrt as a multiple of RRT*'s bound for the space's volume, > 1.
+        connect_tolerance: how close a connection must end to its node (default the
+            domain's ``min_move``).
 
     Raises:
         ConfigurationError: on invalid options.
@@ -168,11 +200,27 @@ def construct_rrst(
     if terminal_nearest not in TERMINAL_NEAREST:
         raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
     max_draws = 100 * samples + 10_000 if max_draws is None else positive_int(max_draws, "max_draws")
+    if not isinstance(rewire, bool | np.bool_):
+        raise ConfigurationError(f"rewire must be True or False, got {rewire!r}")
+    rewire_factor = check_rewire_factor(rewire_factor)
+    tolerance = domain.min_move if connect_tolerance is None else finite_float(connect_tolerance, "connect_tolerance")
+    if not tolerance >= 0:
+        raise ConfigurationError(f"connect_tolerance must be >= 0, got {connect_tolerance!r}")
+    options = _Options(terminal_nearest, batch, max_draws, bool(rewire), rewire_factor, tolerance)
     # pykdtree parallelises every query with OpenMP. For the one-to-few-point queries of this
     # loop that costs more than it gains, and on a loaded machine the threads' barrier waits
     # made a query take 1 ms instead of 7 us (measured): query on one thread.
     with threadpool_limits(limits=1, user_api="openmp"):
-        return _grow(domain, sampler, samples, rng, terminal_nearest, batch, max_draws, progress)
+        return _grow(domain, sampler, samples, rng, options, progress)
+
+
+class _Options(NamedTuple):
+    terminal_nearest: str
+    batch: int | str
+    max_draws: int
+    rewire: bool
+    rewire_factor: float
+    connect_tolerance: float
 
 
 def _first_occurrences(points: np.ndarray) -> np.ndarray:
@@ -190,13 +238,12 @@ def _grow(
     sampler: Sampler,
     samples: int,
     rng: np.random.Generator,
-    terminal_nearest: str,
-    batch: int | str,
-    max_draws: int,
+    options: _Options,
     progress: Progress | None,
 ) -> tuple[Tree, RRSTStats]:
     """The loop of construct_rrst, on validated arguments."""
-    skip = terminal_nearest == "skip"
+    batch, max_draws = options.batch, options.max_draws
+    skip = options.terminal_nearest == "skip"
     started = time.perf_counter()
 
     space = domain.space
@@ -214,6 +261,20 @@ def _grow(
     live_node = np.zeros(0 if skip else n_total, dtype=np.int64)  # live index id -> node id
     if live_index is not None:
         live_index.add(states[:1])
+    rewirer = (
+        Rewirer(
+            domain,
+            states,
+            parents,
+            rewards,
+            terminal,
+            index,
+            factor=options.rewire_factor,
+            tolerance=options.connect_tolerance,
+        )
+        if options.rewire
+        else None
+    )
 
     n = 1
     drawn = skipped = reached = failed = 0
@@ -270,7 +331,12 @@ def _grow(
         parents[new] = near[ok]
         rewards[new] = outcome.rewards[ok]
         terminal[new] = outcome.terminal[ok]
-        index.add(states[new])
+        if rewirer is None:
+            index.add(states[new])
+        else:  # one node at a time: each may connect to the ones before it
+            for node in new:
+                index.add(states[node : node + 1])
+                rewirer.add(int(node), int(node) + 1, rng)
         if live_index is not None:
             alive = new[terminal[new] == Terminal.NONE]
             live_node[len(live_index) : len(live_index) + len(alive)] = alive
@@ -281,6 +347,23 @@ def _grow(
             next_report = n - 1 + report_every
     if progress is not None:
         progress(samples, samples)
-    tree = Tree(states=states, parents=parents, rewards=rewards, terminal=terminal)
-    stats = RRSTStats(drawn, skipped, reached, failed, time.perf_counter() - started)
+    arrivals = None
+    if rewirer is not None:
+        # Rewired nodes may hang below younger ones: renumber so parents precede children.
+        order = topological_order(parents)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        parents = np.where(parents[order] < 0, -1, rank[np.maximum(parents[order], 0)])
+        states, rewards, terminal = states[order], rewards[order], terminal[order]
+        if rewirer.arrivals is not rewirer.states:
+            arrivals = rewirer.arrivals[order]
+    tree = Tree(states=states, parents=parents, rewards=rewards, terminal=terminal, arrivals=arrivals)
+    stats = RRSTStats(
+        drawn,
+        skipped,
+        reached,
+        failed,
+        time.perf_counter() - started,
+        None if rewirer is None else rewirer.stats(),
+    )
     return tree, stats

@@ -14,6 +14,7 @@ from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.particles import ParticlePdf
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
+from rrtpi_mj.rewire import check_rewire_factor
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, check_batch, construct_rrst
 from rrtpi_mj.validation import finite_float, positive_int
 
@@ -53,6 +54,8 @@ class IterationRecord:
         rrst_seconds, fpe_seconds, seconds: wall times (seconds = the whole iteration).
         best_path_length: the length of the tree path to the best node under the run's rule.
         reached_goal: whether that node is in the goal.
+        rewired, better_parents, connections_tried: RRST*'s counters (0 without rewiring;
+            see ``rrtpi_mj.rewire.RewireStats``).
     """
 
     iteration: int
@@ -69,6 +72,9 @@ class IterationRecord:
     seconds: float
     best_path_length: float
     reached_goal: bool
+    rewired: int = 0
+    better_parents: int = 0
+    connections_tried: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -233,6 +239,10 @@ class RRTPI:
         best: the default best-leaf rule of the Result (see BEST_LEAF_RULES).
         bias: grow each tree from g ~ V (True, RRTPI) or from the uniform g every
             iteration (False: a baseline that asks whether the V bias is what helps).
+        rewire: grow RRST* trees: each new node takes the cheapest parent within the RRT*
+            radius and rewires its neighbours through itself, every connection simulated by
+            the local controller (see ``construct_rrst`` and ``rrtpi_mj.rewire``).
+        rewire_factor: RRST*'s gamma_rrt as a multiple of the RRT* bound, > 1.
 
     Raises:
         ConfigurationError: on invalid arguments.
@@ -256,6 +266,8 @@ class RRTPI:
         batch: int | str = 1,
         best: str = "value",
         bias: bool = True,
+        rewire: bool = False,
+        rewire_factor: float = 1.1,
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
@@ -298,6 +310,10 @@ class RRTPI:
         if not isinstance(bias, bool | np.bool_):
             raise ConfigurationError(f"bias must be True or False, got {bias!r}")
         self.bias = bool(bias)
+        if not isinstance(rewire, bool | np.bool_):
+            raise ConfigurationError(f"rewire must be True or False, got {rewire!r}")
+        self.rewire = bool(rewire)
+        self.rewire_factor = check_rewire_factor(rewire_factor)
 
     def config(self) -> dict[str, Any]:
         """The run's settings, JSON-able."""
@@ -316,6 +332,8 @@ class RRTPI:
             "batch": self.batch,
             "best": self.best,
             "bias": self.bias,
+            "rewire": self.rewire,
+            "rewire_factor": self.rewire_factor,
             "domain": self.domain.config(),
         }
 
@@ -353,6 +371,8 @@ class RRTPI:
                 terminal_nearest=self.terminal_nearest,
                 batch=self.batch,
                 progress=report,
+                rewire=self.rewire,
+                rewire_factor=self.rewire_factor,
             )
             fpe_started = time.perf_counter()
             fpe = fitted_policy_evaluation(
@@ -390,6 +410,9 @@ class RRTPI:
                     seconds=now - started,
                     best_path_length=length,
                     reached_goal=reached,
+                    rewired=0 if stats.rewire is None else stats.rewire.rewired,
+                    better_parents=0 if stats.rewire is None else stats.rewire.better_parents,
+                    connections_tried=0 if stats.rewire is None else stats.rewire.connections_tried,
                 )
             )
         return result

@@ -13,7 +13,7 @@ from rrtpi_mj.domains import PuddleWorld
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.experiments import METHODS, PAPER, Job, compare_jobs, read_results, reproduce_jobs, run_job, run_sweep
 from rrtpi_mj.experiments import sweep as sweep_module
-from rrtpi_mj.experiments.methods import random_state_experience, random_walk_experience
+from rrtpi_mj.experiments.methods import TREE_METHODS, random_state_experience, random_walk_experience
 from rrtpi_mj.experiments.report import markdown_table, plot_against_samples, plot_configurations, summarize
 from rrtpi_mj.experiments.reproduce import run_experiment
 
@@ -38,7 +38,7 @@ def test_every_method_runs_and_repeats(method):
     assert strip(a) == strip(b)
     assert a["method"] == method and a["transitions"] == 120
     assert a["rollout_length"] > 0 and a["rollout_stopped"] in ("terminal", "cap", "stuck")
-    has_tree = method in ("rrtpi", "uniform", "extra-trees")
+    has_tree = method in TREE_METHODS
     assert (a["tree_path_length"] is not None) == has_tree
     json.dumps(a)  # JSON-able
 

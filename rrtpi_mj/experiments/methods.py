@@ -2,6 +2,8 @@
 
 Methods, all given the same number of transitions (iterations x samples):
 - "rrtpi": RRTPI (the paper's algorithm).
+- "rrtpi-star": RRTPI growing RRST* trees (``rewire=True``: cheapest parents within the RRT*
+  radius and rewiring, every connection simulated; ``rrtpi_mj.rewire``).
 - "uniform": the same RRSTs grown from the uniform g every iteration (is the V bias what helps?).
 - "extra-trees": RRTPI with an ExtraTrees regressor in place of the single regression tree.
 - "random-states": FPE on transitions from uniformly random states toward uniformly random
@@ -30,13 +32,14 @@ __all__ = [
     "METHODS",
     "TREE_METHODS",
     "Job",
+    "domain_of",
     "random_state_experience",
     "random_walk_experience",
     "run_job",
     "run_job_safely",
 ]
 
-TREE_METHODS = ("rrtpi", "uniform", "extra-trees")
+TREE_METHODS = ("rrtpi", "rrtpi-star", "uniform", "extra-trees")
 METHODS = (*TREE_METHODS, "random-states", "random-walk")
 
 
@@ -97,7 +100,8 @@ class Job:
         return cls(**data)
 
 
-def _domain(job: Job) -> Any:
+def domain_of(job: Job) -> Any:
+    """The job's robot task."""
     from rrtpi_mj.domains import robot_class
 
     return robot_class(job.robot).preset(job.preset, controller=job.controller, **dict(job.robot_options))
@@ -165,7 +169,7 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
         job = Job(**{**job, "robot_options": tuple(tuple(p) for p in job.get("robot_options", ()))})
     from rrtpi_mj.rrtpi import RRTPI
 
-    domain = _domain(job)
+    domain = domain_of(job)
     started = time.perf_counter()
     record: dict[str, Any] = {"key": job.key(), **asdict(job), "config": job.config, "transitions": job.transitions}
     record["robot_options"] = [list(pair) for pair in job.robot_options]
@@ -183,6 +187,8 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             regressor=regressor,
             bias=job.method != "uniform",
             batch=job.batch,
+            rewire=job.method == "rrtpi-star",
+            best=getattr(domain, "DEFAULT_BEST", "value"),
         ).run(job.iterations)
         value = result.values[-1]
         record.update(
@@ -192,6 +198,7 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             if result.path_reaches_goal("goal-shortest")
             else None,
             goal_nodes=int(np.sum(result.trees[-1].terminal == Terminal.GOAL)),
+            rewired=int(sum(h.rewired for h in result.history)),
         )
     else:
         data_rng = np.random.default_rng(seq.spawn(1)[0])

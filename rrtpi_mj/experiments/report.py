@@ -16,6 +16,7 @@ __all__ = ["COLUMNS", "markdown_table", "plot_against_samples", "plot_configurat
 COLUMNS = (
     "method",
     "config",
+    "options",
     "runs",
     "failed",
     "tree_mean",
@@ -42,13 +43,13 @@ def _stats(values: Sequence[float | None]) -> tuple[float, float]:
 def summarize(
     records: Sequence[dict[str, Any]], optimum: float, paper: dict[str, float] | None = None
 ) -> list[dict[str, Any]]:
-    """One row per (method, config), in the order first seen: means, standard deviations
-    (ddof 1), goal rates and mean-to-optimum ratios of the tree path and the rollout."""
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    """One row per (method, config, robot options), in the order first seen: means, standard
+    deviations (ddof 1), goal rates and mean-to-optimum ratios of the tree path and the rollout."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in records:
-        groups.setdefault((r["method"], r["config"]), []).append(r)
+        groups.setdefault((r["method"], r["config"], options_label(r)), []).append(r)
     rows = []
-    for (method, config), everything in groups.items():
+    for (method, config, options), everything in groups.items():
         group = [r for r in everything if not r.get("error")]
         failed = len(everything) - len(group)
         tree_mean, tree_std = _stats([r["tree_path_length"] for r in group])
@@ -59,6 +60,7 @@ def summarize(
             {
                 "method": method,
                 "config": config,
+                "options": options,
                 "transitions": everything[0]["transitions"],
                 "runs": len(group),
                 "failed": failed,
@@ -72,10 +74,15 @@ def summarize(
                 "rollout_goal_rate": float(np.mean([r["rollout_reached_goal"] for r in group])) if group else math.nan,
                 "rollout_ratio": roll_mean / optimum,
                 "seconds_mean": float(np.mean([r["seconds"] for r in group])) if group else math.nan,
-                "paper": (paper or {}).get(config, math.nan) if method == "rrtpi" else math.nan,
+                "paper": (paper or {}).get(config, math.nan) if method == "rrtpi" and not options else math.nan,
             }
         )
     return rows
+
+
+def options_label(record: dict[str, Any]) -> str:
+    """A record's robot options as "name=value, ..." ("" for none), e.g. "noise_std=0.3"."""
+    return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in record.get("robot_options", []))
 
 
 def _fmt(x: Any, digits: int = 2) -> str:
@@ -84,14 +91,20 @@ def _fmt(x: Any, digits: int = 2) -> str:
     return str(x)
 
 
-def markdown_table(rows: Sequence[dict[str, Any]], optimum: float) -> str:
-    """The summary as a markdown table."""
+def markdown_table(
+    rows: Sequence[dict[str, Any]], optimum: float, note: str | None = None
+) -> str:
+    """The summary as a markdown table (with an options column where any row has options),
+    then ``note`` (default: the optimal puddle-free path's length)."""
+    with_options = any(r.get("options") for r in rows)
     head = (
-        "| method | iterations x samples | runs | tree path: mean ± std (ratio to optimum) | tree path reaches goal "
+        "| method |"
+        + (" options |" if with_options else "")
+        + " iterations x samples | runs | tree path: mean ± std (ratio to optimum) | tree path reaches goal "
         "| mean over those (ratio) | rollout: mean ± std (ratio) | rollout reaches goal | paper's mean "
         "| seconds per run |"
     )
-    lines = [head, "|" + "---|" * 10]
+    lines = [head, "|" + "---|" * (10 + with_options)]
     for r in rows:
         tree = (
             "-"
@@ -108,10 +121,11 @@ def markdown_table(rows: Sequence[dict[str, Any]], optimum: float) -> str:
         rollout_goal = "-" if math.isnan(r["rollout_goal_rate"]) else f"{r['rollout_goal_rate']:.0%}"
         runs = f"{r['runs']}" + (f" (+{r['failed']} failed)" if r.get("failed") else "")
         lines.append(
-            f"| {r['method']} | {r['config'].replace('x', ' x ')} | {runs} | {tree} | {goal} | {goal_mean} | {rollout} "
+            f"| {r['method']} |" + (f" {r.get('options') or 'none'} |" if with_options else "")
+            + f" {r['config'].replace('x', ' x ')} | {runs} | {tree} | {goal} | {goal_mean} | {rollout} "
             f"| {rollout_goal} | {_fmt(r['paper'])} | {_fmt(r['seconds_mean'], 1)} |"
         )
-    lines.append(f"\nOptimal puddle-free path: {optimum:.2f}.")
+    lines.append("\n" + (note or f"Optimal puddle-free path: {optimum:.2f}."))
     if any(r.get("failed") for r in rows):
         lines.append("Failed runs (see their `error` in results.jsonl) are left out of the statistics.")
     return "\n".join(lines)
@@ -119,7 +133,7 @@ def markdown_table(rows: Sequence[dict[str, Any]], optimum: float) -> str:
 
 def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> None:
     with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=["method", "config", "transitions", *COLUMNS[2:]])
+        writer = csv.DictWriter(fh, fieldnames=["method", "config", "options", "transitions", *COLUMNS[3:]])
         writer.writeheader()
         for r in rows:
             writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
@@ -128,23 +142,32 @@ def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> None:
 def plot_configurations(
     records: Sequence[dict[str, Any]], optimum: float, path: str | Path, paper: dict[str, float] | None = None
 ) -> None:
-    """Box plots of the tree-path and rollout lengths per configuration (all methods of a
-    configuration together: meant for one method's runs), optimum and paper marked."""
+    """Box plots of the tree-path and rollout lengths per configuration (and per method and
+    robot options where the records have several), optimum and paper marked."""
     from matplotlib.figure import Figure
 
-    configs = list(dict.fromkeys(r["config"] for r in records))
-    fig = Figure(figsize=(9, 4.2), dpi=100, layout="constrained")
+    def group(r: dict[str, Any]) -> tuple[str, str, str]:
+        return (r["config"], r["method"], options_label(r))
+
+    groups = list(dict.fromkeys(group(r) for r in records))
+    methods = len({g[1] for g in groups}) > 1
+    options = len({g[2] for g in groups}) > 1
+    labels = [
+        "\n".join([c.replace("x", " x ")] + ([m] if methods else []) + ([o or "no options"] if options else []))
+        for c, m, o in groups
+    ]
+    fig = Figure(figsize=(min(18, max(9, 1.2 * len(groups))), 4.6), dpi=100, layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, field, title in ((axes[0], "tree_path_length", "tree path"), (axes[1], "rollout_length", "rollout")):
-        data = [[r[field] for r in records if r["config"] == c and r.get(field) is not None] for c in configs]
-        ax.boxplot(data, tick_labels=[c.replace("x", " x ") for c in configs])
+        data = [[r[field] for r in records if group(r) == g and r.get(field) is not None] for g in groups]
+        ax.boxplot(data, tick_labels=labels)
         ax.axhline(optimum, color="#1e7a2e", linestyle="--", label=f"optimum {optimum:.2f}")
         if paper and field == "tree_path_length":
-            for i, c in enumerate(configs, start=1):
-                if c in paper:
-                    ax.scatter(
-                        [i], [paper[c]], marker="D", color="#d62728", zorder=3, label="paper's mean" if i == 1 else None
-                    )
+            marked = [
+                (i, paper[c]) for i, (c, m, o) in enumerate(groups, start=1) if c in paper and m == "rrtpi" and not o
+            ]
+            for k, (i, mean) in enumerate(marked):
+                ax.scatter([i], [mean], marker="D", color="#d62728", zorder=3, label="paper's mean" if k == 0 else None)
         ax.set_title(f"{title} length over seeds")
         ax.set_ylabel("length")
         ax.legend(fontsize=8)

@@ -6,7 +6,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rrtpi_mj.experiments.methods import METHODS, Job
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.experiments.methods import METHODS, TREE_METHODS, Job, domain_of
 from rrtpi_mj.experiments.report import (
     markdown_table,
     plot_against_samples,
@@ -16,7 +17,7 @@ from rrtpi_mj.experiments.report import (
 )
 from rrtpi_mj.experiments.sweep import run_sweep
 
-__all__ = ["PAPER", "compare_jobs", "reproduce_jobs", "run_experiment"]
+__all__ = ["PAPER", "compare_jobs", "configs_for", "reproduce_jobs", "run_experiment"]
 
 #: the paper's mean tree-path lengths over 15 runs (Section 5)
 PAPER = {"1x15000": 173.27, "5x3000": 147.84}
@@ -24,15 +25,34 @@ PAPER = {"1x15000": 173.27, "5x3000": 147.84}
 CONFIGS = ((1, 15000), (5, 3000))
 
 
+def configs_for(total: int) -> tuple[tuple[int, int], ...]:
+    """The paper's comparison for ``total`` transitions: 1 x total against 5 x total / 5."""
+    if total < 5 or total % 5:
+        raise ConfigurationError(f"the total number of transitions must be a multiple of 5, >= 5; got {total}")
+    return ((1, total), (5, total // 5))
+
+
 def reproduce_jobs(
-    runs: int = 15, controller: str = "kinematic", configs: Sequence[tuple[int, int]] = CONFIGS, **job: Any
+    runs: int = 15,
+    controller: str = "kinematic",
+    configs: Sequence[tuple[int, int]] = CONFIGS,
+    *,
+    methods: Sequence[str] = ("rrtpi",),
+    noise_levels: Sequence[float] = (0.0,),
+    robot_options: Sequence[tuple[str, Any]] = (),
+    **job: Any,
 ) -> list[Job]:
-    """RRTPI on the paper preset: each configuration with seeds 0 .. runs - 1."""
-    return [
-        Job("rrtpi", controller=controller, iterations=it, samples=n, seed=seed, **job)
-        for it, n in configs
-        for seed in range(runs)
-    ]
+    """RRTPI (and ``methods``) on a preset (default the paper's): each configuration, noise
+    level (the controller's ``noise_std``; 0 is none) and method with seeds 0 .. runs - 1."""
+    jobs = []
+    for noise in noise_levels:
+        options = tuple(robot_options) + ((("noise_std", float(noise)),) if noise else ())
+        for method in methods:
+            for it, n in configs:
+                for seed in range(runs):
+                    job_ = dict(controller=controller, iterations=it, samples=n, seed=seed, robot_options=options)
+                    jobs.append(Job(method, **job_, **job))
+    return jobs
 
 
 def compare_jobs(
@@ -48,7 +68,7 @@ def compare_jobs(
     jobs = []
     for method in methods:
         for budget in budgets:
-            it = iterations if method in ("rrtpi", "uniform", "extra-trees") else 1
+            it = iterations if method in TREE_METHODS else 1
             for seed in range(runs):
                 jobs.append(Job(method, controller=controller, iterations=it, samples=budget // it, seed=seed, **job))
     return jobs
@@ -65,16 +85,18 @@ def run_experiment(
 ) -> tuple[list[dict[str, Any]], str]:
     """Run (or resume) the sweep into ``out_dir/results.jsonl`` and write summary.md,
     summary.csv and a plot (``plot.png``). Returns the summary rows and the markdown."""
-    from rrtpi_mj.domains import robot_class
     from rrtpi_mj.optimal import optimal_path
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     records = run_sweep(jobs, out / "results.jsonl", **sweep)
-    first = jobs[0]
-    optimum = optimal_path(robot_class(first.robot).preset(first.preset, controller="kinematic")).length
+    reference = optimal_path(domain_of(jobs[0]))
+    optimum = reference.length
     rows = summarize(records, optimum, paper)
-    table = f"## {title}\n\n" + markdown_table(rows, optimum) + "\n"
+    note = f"Optimal path length: {optimum:.2f}" + (
+        "." if reference.exact else f" (the optimum lies within {reference.error_bound:.2g} below it)."
+    )
+    table = f"## {title}\n\n" + markdown_table(rows, optimum, note) + "\n"
     (out / "summary.md").write_text(table)
     write_csv(rows, out / "summary.csv")
     if plot == "configurations":
