@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import shlex
 import sys
 import time
@@ -130,6 +131,14 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
         "--out", type=Path, default=None, help="output directory (default runs/<robot>-<preset>-<controller>-seed<S>)"
     )
     out.add_argument("--force", action="store_true", help="replace a non-empty output directory")
+    out.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="continue the interrupted run in DIR from its last finished iteration; every other option is read "
+        "back from DIR (only --quiet and --video may be added)",
+    )
     out.add_argument("--no-figures", action="store_true", help="skip the PNG plots")
     out.add_argument(
         "--video", action="store_true", help="also render video.mp4: the robot replaying the best path (see render)"
@@ -471,14 +480,64 @@ class _ProgressBar:
         self.bar.close()
 
 
+#: the options that may be given with --resume (the rest are read back from the run)
+_RESUME_OPTIONS = ("--quiet", "--video")
+
+
+def _resumed_args(args: argparse.Namespace, argv: Sequence[str]) -> tuple[argparse.Namespace, list[str], Any]:
+    """The arguments of the run that ``--resume DIR`` continues, its argv and its checkpoint."""
+    from rrtpi_mj.checkpoint import read_checkpoint
+    from rrtpi_mj.errors import ConfigurationError
+
+    run_dir = args.resume
+    given = [a for a in argv[2:] if a.startswith("--")]
+    extra = [a.split("=")[0] for a in given if a.split("=")[0] not in ("--resume", *_RESUME_OPTIONS)]
+    if extra:
+        raise ConfigurationError(
+            f"--resume reads every option from {run_dir}: drop {', '.join(extra)} (only {', '.join(_RESUME_OPTIONS)} "
+            "may be added)"
+        )
+    saved = read_checkpoint(run_dir)
+    if saved.info.get("robot") != args.robot:
+        raise ConfigurationError(
+            f"{run_dir} holds a run of {saved.info.get('robot')!r}, not {args.robot!r}: "
+            f"use `rrtpi-mj run {saved.info.get('robot')} --resume {run_dir}`"
+        )
+    saved_argv = [str(a) for a in saved.info["argv"]]
+    resumed = build_parser().parse_args(saved_argv)
+    resumed.out, resumed.force, resumed.resume = Path(run_dir), True, Path(run_dir)
+    resumed.quiet = args.quiet or resumed.quiet
+    resumed.video = args.video or resumed.video
+    return resumed, saved_argv, saved
+
+
 def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from rrtpi_mj.checkpoint import run_lock
+
+    with contextlib.ExitStack() as stack:
+        if args.resume is not None:
+            if not Path(args.resume).is_dir():
+                from rrtpi_mj.errors import ConfigurationError
+
+                raise ConfigurationError(f"--resume {args.resume}: no such run directory")
+            stack.enter_context(run_lock(args.resume))
+            return _run_locked(args, argv, stack)
+        return _run_locked(args, argv, stack)
+
+
+def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib.ExitStack) -> int:
+    from rrtpi_mj.checkpoint import CHECKPOINT, restore_result, run_lock, save_iteration, start_checkpoint
     from rrtpi_mj.domains import robot_class
     from rrtpi_mj.rrtpi import RRTPI
     from rrtpi_mj.run_directory import check_output_dir, optimal_length, write_run
 
+    saved = None
+    if args.resume is not None:
+        args, argv, saved = _resumed_args(args, argv)
     name = args.robot
     out = args.out or Path("runs") / f"{name}-{args.preset}-{args.controller}-seed{args.seed}"
-    check_output_dir(out, force=args.force)
+    if saved is None:
+        out = check_output_dir(out, force=args.force)
     overrides: dict[str, Any] = {"controller": args.controller}
     for option in ("step", "horizon"):
         if getattr(args, option) is not None:
@@ -497,17 +556,67 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
         batch=args.batch,
         best=args.best,
     )
+    resume = None
+    if saved is not None:
+        if saved.info.get("config") != {**rrtpi.config(), "iterations": args.iterations}:
+            from rrtpi_mj.checkpoint import CheckpointError
+
+            raise CheckpointError(
+                f"{out} was started with other settings than this version of rrtpi_mj gives the same command "
+                "(its checkpoint/run.json config differs); it cannot be resumed exactly: start it again"
+            )
+        resume = restore_result(rrtpi, saved, args.iterations)
+        print(f"resuming {out}: iterations 1-{len(resume.trees)} of {args.iterations} are done", flush=True)
+    else:
+        if out.exists() and args.force:
+            import shutil
+
+            with run_lock(out):  # refused while another process writes it
+                pass
+            shutil.rmtree(out)  # --force: the earlier run (finished or interrupted) is replaced
+        stack.enter_context(run_lock(out))
+        start_checkpoint(
+            out,
+            {"robot": name, "argv": list(argv), "config": {**rrtpi.config(), "iterations": args.iterations}},
+        )
+    done = 0 if resume is None else len(resume.trees)
+
+    def save(result: Any) -> None:
+        nonlocal done
+        save_iteration(out, result)
+        done = len(result.trees)
+
     bar = _ProgressBar(args.iterations, args.samples, enabled=not args.quiet)
     started = time.perf_counter()
     try:
-        result = rrtpi.run(args.iterations, callback=bar)
+        result = rrtpi.run(args.iterations, callback=bar, resume=resume, on_iteration=save)
+    except KeyboardInterrupt:
+        bar.close()
+        kept = f"iterations 1-{done} are saved in {out / CHECKPOINT}" if done else "no iteration had finished"
+        print(
+            f"\nrrtpi-mj: interrupted in iteration {done + 1} of {args.iterations}; {kept}. "
+            f"Resume with: rrtpi-mj run {name} --resume {shlex.quote(str(out))}",
+            file=sys.stderr,
+        )
+        return 130
     finally:
         bar.close()
     wall = time.perf_counter() - started
     rollout = result.rollout(seed=args.seed)
     extra = {"robot": name, "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
     optimum = optimal_length(world)
-    write_run(result, out, force=args.force, figures=not args.no_figures, extra=extra, rollout=rollout, optimum=optimum)
+    if saved is not None:
+        extra["resumed_after_iteration"] = len(saved.trees)
+    write_run(
+        result,
+        out,
+        force=True,
+        figures=not args.no_figures,
+        extra=extra,
+        rollout=rollout,
+        optimum=optimum,
+        keep=(CHECKPOINT,),
+    )
 
     def ratio(length: float) -> str:
         return f" ({length / optimum:.3f} x the optimum {optimum:.2f})" if optimum else ""

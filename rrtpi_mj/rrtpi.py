@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -337,24 +337,96 @@ class RRTPI:
             "domain": self.domain.config(),
         }
 
-    def run(self, iterations: int = 5, *, callback: Callable[[Progress], None] | None = None) -> Result:
-        """Run ``iterations`` rounds of RRTPI from V = 0.
+    def _streams(self, iteration: int) -> list[np.random.SeedSequence]:
+        """The independent seed streams of one iteration: g's particles, the tree, FPE."""
+        return np.random.SeedSequence(self.seed, spawn_key=(iteration,)).spawn(3)
+
+    def _evaluate(self, tree: Tree, iteration: int, previous: ValueFunction | None) -> Any:
+        """Fitted Policy Evaluation of one iteration's tree (deterministic given its inputs)."""
+        fpe_seq = self._streams(iteration)[2]
+        return fitted_policy_evaluation(
+            tree.experience(),
+            gamma=self.gamma,
+            regressor=self.regressor,
+            tolerance=self.tolerance,
+            max_iterations=self.max_fpe_iterations,
+            patience=self.fpe_patience,
+            mask_terminal=self.mask_terminal,
+            initial=previous if self.warm_start else None,
+            random_state=int(fpe_seq.generate_state(1)[0] >> 1),
+        )
+
+    def restore(
+        self, trees: Sequence[Tree], history: Sequence[IterationRecord], stats: Sequence[RRSTStats], iterations: int
+    ) -> Result:
+        """The Result of a run's first finished iterations, from their saved trees.
+
+        V is not saved: each iteration's V is fitted again from its tree's D, exactly as the
+        run fitted it (the same data, warm start and random_state give the same regression
+        trees), so restoring executes nothing but scikit-learn fits.
 
         Args:
-            iterations: >= 1.
-            callback: receives Progress events (for progress bars).
+            trees, history, stats: the finished iterations, in order.
+            iterations: the number of iterations the whole run asks for.
 
         Raises:
-            ConfigurationError: if iterations < 1.
+            ConfigurationError: on mismatched lengths, or more iterations than ``iterations``.
         """
         iterations = positive_int(iterations, "iterations")
+        if not len(trees) == len(history) == len(stats) or len(trees) > iterations:
+            raise ConfigurationError(
+                f"restore needs as many trees, records and stats (got {len(trees)}, {len(history)}, {len(stats)}), "
+                f"at most iterations={iterations}"
+            )
         result = Result(domain=self.domain, rule=self.best, config={**self.config(), "iterations": iterations})
         value: ValueFunction | None = None
-        for it in range(1, iterations + 1):
+        for it, tree in enumerate(trees, start=1):
+            value = self._evaluate(tree, it, value).value
+            result.trees.append(tree)
+            result.values.append(value)
+        result.history.extend(history)
+        result.stats.extend(stats)
+        return result
+
+    def run(
+        self,
+        iterations: int = 5,
+        *,
+        callback: Callable[[Progress], None] | None = None,
+        resume: Result | None = None,
+        on_iteration: Callable[[Result], None] | None = None,
+    ) -> Result:
+        """Run ``iterations`` rounds of RRTPI from V = 0, or continue ``resume``.
+
+        Args:
+            iterations: >= 1, the run's total (finished ones in ``resume`` included).
+            callback: receives Progress events (for progress bars).
+            resume: a Result of this run's first iterations (see ``restore``); the run goes
+                on from the next one and gives what an uninterrupted run gives.
+            on_iteration: called with the Result after each finished iteration (to save it).
+
+        Raises:
+            ConfigurationError: if iterations < 1, or ``resume`` has more iterations or was
+                made with other settings.
+        """
+        iterations = positive_int(iterations, "iterations")
+        config = {**self.config(), "iterations": iterations}
+        result = Result(domain=self.domain, rule=self.best, config=config)
+        value: ValueFunction | None = None
+        first = 1
+        if resume is not None:
+            if resume.config != config:
+                raise ConfigurationError("resume holds a run with other settings than this RRTPI's")
+            if len(resume.trees) > iterations:
+                raise ConfigurationError(f"resume already holds {len(resume.trees)} > {iterations} iterations")
+            result.trees, result.values = list(resume.trees), list(resume.values)
+            result.history, result.stats = list(resume.history), list(resume.stats)
+            value = result.values[-1] if result.values else None
+            first = len(result.trees) + 1
+        for it in range(first, iterations + 1):
             started = time.perf_counter()
             # Independent streams per iteration and purpose, fixed by (seed, iteration).
-            seq = np.random.SeedSequence(self.seed, spawn_key=(it,))
-            pdf_seq, tree_seq, fpe_seq = seq.spawn(3)
+            pdf_seq, tree_seq, _ = self._streams(it)
             pdf = ParticlePdf.from_value(
                 self.domain.space, value if self.bias else None, self.particles, np.random.default_rng(pdf_seq)
             )
@@ -375,17 +447,7 @@ class RRTPI:
                 rewire_factor=self.rewire_factor,
             )
             fpe_started = time.perf_counter()
-            fpe = fitted_policy_evaluation(
-                tree.experience(),
-                gamma=self.gamma,
-                regressor=self.regressor,
-                tolerance=self.tolerance,
-                max_iterations=self.max_fpe_iterations,
-                patience=self.fpe_patience,
-                mask_terminal=self.mask_terminal,
-                initial=value if self.warm_start else None,
-                random_state=int(fpe_seq.generate_state(1)[0] >> 1),
-            )
+            fpe = self._evaluate(tree, it, value)
             value = fpe.value
             if callback is not None:
                 callback(Progress(it, iterations, "fpe", fpe.iterations, self.max_fpe_iterations))
@@ -415,4 +477,6 @@ class RRTPI:
                     connections_tried=0 if stats.rewire is None else stats.rewire.connections_tried,
                 )
             )
+            if on_iteration is not None:
+                on_iteration(result)
         return result

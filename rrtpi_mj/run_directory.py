@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from rrtpi_mj.checkpoint import CHECKPOINT
 from rrtpi_mj.errors import OutputDirectoryError, RunDirectoryError
 from rrtpi_mj.rrtpi import BEST_LEAF_RULES, Result
 
@@ -24,8 +25,10 @@ def check_output_dir(out_dir: str | Path, *, force: bool = False) -> Path:
     """The absolute output path, refused if it cannot or should not be written.
 
     Refused: a path that is a file; the current directory or one above it; a non-empty
-    directory unless ``force``; and, even with ``force``, a non-empty directory that holds no
-    ``metrics.json`` (it is not an earlier run, and replacing it would delete someone's files).
+    directory unless ``force``; and, even with ``force``, a non-empty directory that holds
+    neither a ``metrics.json`` nor a checkpoint (it is not an earlier run, and replacing it
+    would delete someone's files). An interrupted run (a checkpoint, no metrics.json) is
+    refused without ``force`` with the command that resumes it.
 
     Raises:
         OutputDirectoryError: with what to do instead.
@@ -37,11 +40,17 @@ def check_output_dir(out_dir: str | Path, *, force: bool = False) -> Path:
     if out.exists() and not out.is_dir():
         raise OutputDirectoryError(f"output path {out} exists and is not a directory; choose another --out")
     if out.is_dir() and any(out.iterdir()):
+        interrupted = (out / CHECKPOINT / "run.json").is_file() and not (out / "metrics.json").is_file()
         if not force:
+            if interrupted:
+                raise OutputDirectoryError(
+                    f"{out} holds an interrupted run: resume it with `rrtpi-mj run ROBOT --resume {out}`, "
+                    "pass --force to start it over, or choose another --out"
+                )
             raise OutputDirectoryError(
                 f"output directory {out} exists and is not empty; pass --force to replace it, or choose another --out"
             )
-        if not (out / "metrics.json").is_file():
+        if not (out / "metrics.json").is_file() and not interrupted:
             raise OutputDirectoryError(
                 f"output directory {out} is not empty and holds no metrics.json, so it is not an earlier run; "
                 "--force replaces only run directories: choose another --out"
@@ -136,11 +145,14 @@ def write_run(
     extra: dict[str, Any] | None = None,
     rollout: Any | None = None,
     optimum: float | None = _UNSET,
+    keep: tuple[str, ...] = (),
 ) -> Path:
     """Write a run directory; nothing is left behind if writing fails.
 
     Everything is written into a hidden staging directory beside ``out_dir`` and renamed into
-    place at the end, so ``out_dir`` holds either the complete run or what it held before.
+    place at the end, so ``out_dir`` holds either the complete run or what it held before
+    (the entries of ``out_dir`` named in ``keep``, such as the run's checkpoint, are moved
+    into the new directory).
 
     Args:
         result: the finished run.
@@ -161,6 +173,7 @@ def write_run(
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     trash: Path | None = None
+    moved: list[str] = []
     try:
         metrics = {**(extra or {}), **run_summary(result, rollout=rollout, optimum=optimum)}
         with open(staging / "metrics.json", "w") as fh:
@@ -201,6 +214,10 @@ def write_run(
             from rrtpi_mj.viz.plots import save_run_figures
 
             save_run_figures(result, staging)
+        for name in keep:
+            if (out / name).exists() and not (staging / name).exists():
+                os.replace(out / name, staging / name)
+                moved.append(name)
         if out.exists():
             trash = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
             os.replace(out, trash / out.name)
@@ -208,6 +225,9 @@ def write_run(
     except BaseException:
         if trash is not None and (trash / out.name).exists() and not out.exists():
             os.replace(trash / out.name, out)  # put the earlier run back
+        for name in moved:
+            if (staging / name).exists() and out.is_dir() and not (out / name).exists():
+                os.replace(staging / name, out / name)
         shutil.rmtree(staging, ignore_errors=True)
         raise
     finally:
