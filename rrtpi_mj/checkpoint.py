@@ -134,7 +134,7 @@ def save_iteration(run_dir: str | Path, result: Result) -> Path:
         "history": result.history[-1].to_dict(),
         "stats": {**stats._asdict(), "rewire": None if stats.rewire is None else stats.rewire._asdict()},
     }
-    arrays = {
+    arrays: dict[str, Any] = {
         "states": tree.states,
         "parents": tree.parents,
         "rewards": tree.rewards,

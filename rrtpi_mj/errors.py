@@ -25,3 +25,8 @@ class RenderingError(RRTPIError, RuntimeError):
 
 class RunDirectoryError(RRTPIError, ValueError):
     """A run directory is missing a file, or a file in it is corrupt; the message names it."""
+
+
+class ModelError(ConfigurationError):
+    """An MJCF model file is missing, unreadable, does not parse or compile, or lacks what a robot
+    needs; the message names the file and what to change."""

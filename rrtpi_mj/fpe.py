@@ -181,9 +181,11 @@ def fitted_policy_evaluation(
     best_delta, since_best = np.inf, 0
     for _ in range(int(max_iterations)):
         targets = rewards + continuation * v_both[n:]
-        estimator = clone(base).fit(states, targets)
-        value = ValueFunction(estimator)
-        new_both = value(both)
+        try:
+            value = ValueFunction(clone(base).fit(states, targets))
+            new_both = value(both)
+        except ValueError as exc:  # e.g. KNeighborsRegressor(n_neighbors=1000) on 30 tuples
+            raise ConfigurationError(f"regressor {base!r} cannot fit {n} experience tuples: {exc}") from exc
         delta = float(np.max(np.abs(new_both[:n] - v_both[:n])))
         deltas.append(delta)
         v_both = new_both

@@ -11,6 +11,10 @@ shrinks as 1/segments^2.
 Regions are open sets, as everywhere in the project: a path may touch and run along a
 puddle's boundary. The path stays inside the state space's box. The goal is reached when the
 path touches its boundary (the infimum over paths that enter it).
+
+``optimal_path(domain)`` dispatches: point robots get this exact visibility graph; robots whose
+regions live in a workspace (the reacher arm) get the certified bracket of
+``rrtpi_mj.optimal_grid.grid_optimal_path`` in their own joint space.
 """
 
 from __future__ import annotations
@@ -225,15 +229,29 @@ def shortest_path(
     return OptimalPath(path, upper, min(lower, upper), exact)
 
 
-def optimal_path(domain: Any, *, segments: int = 128) -> OptimalPath:
-    """The shortest path of a point-robot domain (e.g. PuddleWorld): its start, goal, hazards, bounds.
+def optimal_path(domain: Any, *, segments: int = 128, cells: int | None = None) -> OptimalPath:
+    """The shortest path of a domain from its start to its goal, avoiding its hazards.
+
+    A point robot (e.g. PuddleWorld: no ``workspace_names``, its planar state is the point
+    tested against the regions) gets the visibility-graph optimum of ``shortest_path``, exact
+    with Box hazards and bracketed with round ones (``segments``). A robot with a workspace map
+    (``workspace_names`` non-empty, e.g. the Reacher, whose fingertip is tested) gets the
+    bracket of ``rrtpi_mj.optimal_grid.grid_optimal_path`` at ``cells`` (default
+    ``DEFAULT_CELLS``): a certified feasible path in joint space, its length, and a rigorous
+    lower bound (lengths in the state space's own metric, ``domain.space.path_length``).
 
     Raises:
-        ConfigurationError: the domain's state is not a point in the plane of its regions.
+        ConfigurationError: the domain is neither (not 2-D, or a point robot on a wrapped
+            space), or its optimum cannot be found (see the two solvers).
     """
-    if getattr(domain, "workspace_names", ()) or domain.space.dim != 2 or any(domain.space.wrap):
+    if getattr(domain, "workspace_names", ()):
+        from rrtpi_mj.optimal_grid import DEFAULT_CELLS, grid_optimal_path  # imports this module
+
+        return grid_optimal_path(domain, DEFAULT_CELLS if cells is None else cells)
+    if domain.space.dim != 2 or any(domain.space.wrap):
         raise ConfigurationError(
-            f"optimal_path needs a point robot whose planar state is its workspace; {type(domain).__name__} is not"
+            f"optimal_path needs a point robot whose planar state is its workspace, or a robot with a "
+            f"workspace map; {type(domain).__name__} is neither"
         )
     return shortest_path(
         domain.start, domain.goal, domain.hazards, (domain.space.low, domain.space.high), segments=segments

@@ -19,9 +19,12 @@ import numpy as np
 from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction
-from rrtpi_mj.validation import positive_int
+from rrtpi_mj.validation import finite_float, positive_int
 
 __all__ = ["GreedyPolicy", "Rollout"]
+
+#: the most candidate extensions one policy step may try (each is a simulated extension)
+MAX_CANDIDATES = 4096
 
 
 @dataclass(frozen=True)
@@ -60,7 +63,7 @@ class GreedyPolicy:
         domain: the generative model.
         value: V, e.g. ``result.values[-1]``.
         gamma: the discount (default the domain's).
-        candidates: K, the extensions tried per step (>= 2).
+        candidates: K, the extensions tried per step (2 to MAX_CANDIDATES).
         radius: distance of the candidate targets from the state (default the domain's
             ``policy_radius``, or its ``step``).
         max_steps: the cap on transitions per rollout (default: 4 times the state space's
@@ -79,23 +82,29 @@ class GreedyPolicy:
         max_steps: int | None = None,
         mask_terminal: bool = True,
     ) -> None:
+        if not isinstance(domain, Domain):
+            raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
+        if not callable(value):
+            raise ConfigurationError(f"value must be a callable V (e.g. result.values[-1]), got {value!r}")
         self.domain = domain
         self.value = value
-        self.gamma = float(domain.gamma if gamma is None else gamma)
+        self.gamma = finite_float(domain.gamma if gamma is None else gamma, "gamma")
         if not 0 <= self.gamma < 1:
             raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
-        self.candidates = positive_int(candidates, "candidates")
-        if self.candidates < 2:
-            raise ConfigurationError(f"candidates must be >= 2, got {candidates!r}")
+        self.candidates = positive_int(candidates, "candidates", minimum=2, maximum=MAX_CANDIDATES)
         default_radius = getattr(domain, "policy_radius", None) or getattr(domain, "step", None)
         radius = default_radius if radius is None else radius
-        if radius is None or not np.isfinite(radius) or radius <= 0:
+        number = None if radius is None else finite_float(radius, "radius")
+        if number is None or number <= 0:
             raise ConfigurationError(f"radius must be a positive number, got {radius!r}")
-        self.radius = float(radius)
+        self.radius = number
         space = domain.space
         span = np.where(space.wrap, space.period / 2, np.asarray(space.high) - np.asarray(space.low))
-        default_cap = int(math.ceil(4 * float(np.linalg.norm(span)) / self.radius))
+        steps = 4 * float(np.linalg.norm(span)) / self.radius
+        default_cap = int(math.ceil(steps)) if math.isfinite(steps) and steps < 1e9 else 10**9
         self.max_steps = positive_int(default_cap if max_steps is None else max_steps, "max_steps")
+        if not isinstance(mask_terminal, bool | np.bool_):
+            raise ConfigurationError(f"mask_terminal must be True or False, got {mask_terminal!r}")
         self.mask_terminal = bool(mask_terminal)
         d = space.dim
         if d == 2:
@@ -134,8 +143,13 @@ class GreedyPolicy:
     def rollout(self, start: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Rollout:
         """Run the policy from ``start`` (default the domain's) until terminal, stuck or the cap."""
         rng = np.random.default_rng(0) if rng is None else rng
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigurationError(f"rng must be a numpy Generator (np.random.default_rng(seed)), got {rng!r}")
         space = self.domain.space
-        state = np.asarray(self.domain.start if start is None else start, dtype=float)
+        try:
+            state = np.asarray(self.domain.start if start is None else start, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigurationError(f"start must be {space.dim} finite numbers, got {start!r}") from None
         if state.shape != (space.dim,) or not np.all(np.isfinite(state)):
             raise ConfigurationError(f"start must be {space.dim} finite numbers, got {start!r}")
         state = space.normalize(state)
@@ -161,9 +175,12 @@ class GreedyPolicy:
 
 def noisy_domain(domain: Any, noise_std: float) -> Any:
     """The domain with actuator noise ``noise_std`` (a Robot's ``with_options``), or a clear error."""
-    if not noise_std:
+    if noise_std is None:
         return domain
-    if not np.isfinite(noise_std) or noise_std < 0:
+    noise_std = finite_float(noise_std, "noise_std")
+    if noise_std == 0:
+        return domain
+    if noise_std < 0:
         raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
     with_options = getattr(domain, "with_options", None)
     if with_options is None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,7 +24,10 @@ __all__ = ["Box", "Capsule", "Disc", "Region", "region_from_dict"]
 
 def _point(value: Any, what: str) -> tuple[float, float]:
     try:
-        arr = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "iuf":  # no bools, strings or arbitrary objects
+            raise TypeError(what)
+        arr = raw.astype(float)
     except (TypeError, ValueError) as exc:
         raise ConfigurationError(f"{what} must be a pair of numbers, got {value!r}") from exc
     if arr.shape != (2,):
@@ -34,6 +38,8 @@ def _point(value: Any, what: str) -> tuple[float, float]:
 
 
 def _positive(value: Any, what: str) -> float:
+    if isinstance(value, bool | np.bool_ | str | bytes):
+        raise ConfigurationError(f"{what} must be a positive number, got {value!r}")
     try:
         number = float(value)
     except (TypeError, ValueError) as exc:
@@ -322,12 +328,16 @@ class Capsule(Region):
         return {"type": "capsule", "a": list(self.a), "b": list(self.b), "radius": self.radius}
 
 
-def region_from_dict(data: dict[str, Any]) -> Region:
+def region_from_dict(data: Mapping[str, Any]) -> Region:
     """Rebuild a region from ``Region.to_dict()``.
 
     Raises:
         ConfigurationError: on an unknown type or missing fields.
     """
+    if not isinstance(data, Mapping):
+        raise ConfigurationError(
+            f"a region must be a mapping like {{'type': 'box', 'lo': ..., 'hi': ...}}, got {data!r}"
+        )
     kind = data.get("type")
     try:
         if kind == "box":

@@ -102,7 +102,7 @@ class Rewirer:
         self.index = index
         self.factor = float(factor)
         self.tolerance = float(tolerance)
-        self.cap = float(domain.step)
+        self.cap = float(getattr(domain, "step", math.inf))  # a domain without a step: no cap
         n_total = len(states)
         self.costs = np.zeros(n_total)
         self.arrivals = states  # replaced by a copy on the first connection that does not end exactly
@@ -173,18 +173,19 @@ class Rewirer:
         if not better.any():
             return
         ancestors = set(self._ancestors(node))
-        for j in np.flatnonzero(better):
-            target = int(targets[j])
+        for k in np.flatnonzero(better).tolist():
+            target = int(targets[k])
             # An earlier rewire in this loop may already have lowered this target's cost.
-            if target in ancestors or not cost[j] < self.costs[target] - 1e-12:
+            if target in ancestors or not cost[k] < self.costs[target] - 1e-12:
                 continue  # an ancestor only with non-negative step rewards: never make a cycle
-            self.reparent(target, node, float(rewards[j]), ends[j])
+            self.reparent(target, node, float(rewards[k]), ends[k])
 
     def _ancestors(self, node: int) -> list[int]:
-        out = []
-        while node >= 0:
-            out.append(node)
-            node = int(self.parents[node])
+        out: list[int] = []
+        i = int(node)
+        while i >= 0:
+            out.append(i)
+            i = int(self.parents[i])
         return out
 
     def reparent(self, node: int, parent: int, reward: float, arrival: np.ndarray) -> None:

@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from rrtpi_mj.domains.base import Domain, Terminal
+from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
 from rrtpi_mj.fpe import Experience
 from rrtpi_mj.nearest import GrowingKDTree
@@ -106,6 +106,8 @@ class RRSTStats(NamedTuple):
             ended within ``min_move`` of an existing node.
         seconds: wall time.
         rewire: RRST*'s connection counters (None without ``rewire``).
+        diverged_extensions: of the failed extensions, those whose simulation diverged (a
+            NaN or infinite state, or MuJoCo's reset after an instability warning).
     """
 
     samples_drawn: int
@@ -114,6 +116,7 @@ class RRSTStats(NamedTuple):
     failed_extensions: int
     seconds: float
     rewire: RewireStats | None = None
+    diverged_extensions: int = 0
 
 
 #: batch="auto": a round extends len(tree) // AUTO_BATCH_DIVISOR nodes, at most AUTO_BATCH_MAX
@@ -233,6 +236,24 @@ def _first_occurrences(points: np.ndarray) -> np.ndarray:
     return keep
 
 
+def _drop_round_duplicates(space: StateSpace, ends: np.ndarray, ok: np.ndarray, min_move: float) -> None:
+    """Clear ``ok`` for every extension of one round that ends within ``min_move`` of an
+    earlier one of the same round (the tree's nodes are checked through the index)."""
+    cand = np.flatnonzero(ok)
+    if len(cand) < 2:
+        return
+    points = ends[cand]
+    close = space.distance(points[:, None, :], points[None, :, :]) < min_move
+    np.fill_diagonal(close, False)
+    if not close.any():
+        return
+    keep = np.ones(len(cand), dtype=bool)
+    for a in range(len(cand)):
+        if keep[a]:
+            keep[a + 1 :] &= ~close[a, a + 1 :]
+    ok[cand[~keep]] = False
+
+
 def _grow(
     domain: Domain,
     sampler: Sampler,
@@ -277,7 +298,7 @@ def _grow(
     )
 
     n = 1
-    drawn = skipped = reached = failed = 0
+    drawn = skipped = reached = failed = diverged = 0
     pending = np.empty((0, space.dim))
     report_every = max(1, samples // 100)
     next_report = report_every
@@ -318,10 +339,14 @@ def _grow(
         outcome = domain.extend(states[near], targets, rng)
         reached_states = space.normalize(outcome.next_states)
         ok = np.asarray(outcome.valid, dtype=bool)
+        if outcome.diverged is not None:
+            diverged += int(np.count_nonzero(outcome.diverged))
         if ok.any():
             # An extension that ends on an existing node (a live node re-extended toward a
             # sample deep inside a terminal region, say) would add a copy of it.
             ok[ok] = index.query(reached_states[ok])[0] >= domain.min_move
+            if batch != 1:
+                _drop_round_duplicates(space, reached_states, ok, domain.min_move)
         failed += int(len(ok) - ok.sum())
         k = int(ok.sum())
         if k == 0:
@@ -365,5 +390,6 @@ def _grow(
         failed,
         time.perf_counter() - started,
         None if rewirer is None else rewirer.stats(),
+        diverged,
     )
     return tree, stats

@@ -26,6 +26,8 @@ __all__ = ["BEST_LEAF_RULES", "RRTPI", "IterationRecord", "Progress", "Result", 
 #: "goal-shortest": the goal node with the shortest tree path.
 #: The goal rules fall back to "value" on a tree with no goal node.
 BEST_LEAF_RULES = ("value", "goal-value", "goal-shortest")
+#: the largest tree and particle set accepted (a 1e8-node tree takes about 9 GB)
+MAX_SAMPLES = 10**8
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,7 @@ class IterationRecord:
         reached_goal: whether that node is in the goal.
         rewired, better_parents, connections_tried: RRST*'s counters (0 without rewiring;
             see ``rrtpi_mj.rewire.RewireStats``).
+        diverged_extensions: extensions refused because their simulation diverged.
     """
 
     iteration: int
@@ -75,6 +78,7 @@ class IterationRecord:
     rewired: int = 0
     better_parents: int = 0
     connections_tried: int = 0
+    diverged_extensions: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -271,8 +275,8 @@ class RRTPI:
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
-        samples = positive_int(samples, "samples")
-        particles = positive_int(particles, "particles")
+        samples = positive_int(samples, "samples", maximum=MAX_SAMPLES)
+        particles = positive_int(particles, "particles", maximum=MAX_SAMPLES)
         batch = check_batch(batch)
         max_fpe_iterations = positive_int(max_fpe_iterations, "max_fpe_iterations")
         seed = positive_int(seed, "seed", minimum=0)
@@ -475,6 +479,7 @@ class RRTPI:
                     rewired=0 if stats.rewire is None else stats.rewire.rewired,
                     better_parents=0 if stats.rewire is None else stats.rewire.better_parents,
                     connections_tried=0 if stats.rewire is None else stats.rewire.connections_tried,
+                    diverged_extensions=stats.diverged_extensions,
                 )
             )
             if on_iteration is not None:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rrtpi_mj.domains import Box, Capsule, Disc, PuddleWorld, Reacher
+from rrtpi_mj.domains import Box, Capsule, Disc, PuddleWorld
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.optimal import closest_point, optimal_path, polygon, shortest_path
 
@@ -105,8 +105,6 @@ def test_errors():
     enclosed = [Box((80, 80), (101, 85)), Box((80, 80), (85, 101))]  # past the bounds: no way along them
     with pytest.raises(ConfigurationError, match="cannot be reached"):
         shortest_path((10, 10), Box((90, 90), (100, 100)), enclosed)
-    with pytest.raises(ConfigurationError, match="point robot"):
-        optimal_path(Reacher.preset("easy"))
 
 
 def test_edge_cases_found_in_review():

@@ -181,10 +181,10 @@ def test_a_fixed_batch_makes_a_bushy_tree_and_auto_does_not():
     """The frontier advances at most one step per round: with B = 64 a 3000-node tree is shallow."""
     world = PuddleWorld(start=(50, 50), puddles=[], goal=Box((99.9, 99.9), (100, 100)), controller="kinematic")
     uniform = lambda n, rng: world.space.sample_uniform(n, rng)  # noqa: E731
-    depth = {}
+    depth, drawn = {}, {}
     for batch in (1, 64, "auto"):
-        tree, _ = construct_rrst(world, uniform, 3000, np.random.default_rng(0), batch=batch)
-        depth[batch] = int(tree.depths().max())
-    rounds_64 = 3000 // 64 + 1
-    assert depth[64] <= rounds_64, "one step of depth per round at most"
+        tree, stats = construct_rrst(world, uniform, 3000, np.random.default_rng(0), batch=batch)
+        depth[batch], drawn[batch] = int(tree.depths().max()), stats.samples_drawn
+    rounds_64 = -(-drawn[64] // 64)  # every round but the last draws 64 samples
+    assert depth[64] <= rounds_64 < 3000 // 64 + 5, "one step of depth per round at most"
     assert depth["auto"] > 1.5 * depth[64] and depth["auto"] > 0.6 * depth[1], depth

@@ -129,7 +129,7 @@ def test_unmasked_targets_option():
 
 
 BAD = [
-    (dict(samples=0), "samples must be an integer >= 1"),
+    (dict(samples=0), r"samples must be an integer in \[1, 100000000\]"),
     (dict(samples=2.5), "samples"),
     (dict(particles=0), "particles"),
     (dict(seed=-1), "seed"),

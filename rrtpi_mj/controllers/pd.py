@@ -108,18 +108,29 @@ class PDController(LocalController):
     def simulate(self, states: np.ndarray, setpoints: np.ndarray) -> np.ndarray:
         """Physics only: start at rest at ``states``, track ``setpoints`` for ``horizon`` steps.
 
+        A motion whose simulation diverges comes back as NaN rows, so that it never enters a
+        tree: a non-finite state or setpoint, or an automatic reset. MuJoCo meets a NaN,
+        infinite or huge (> 1e10) position, velocity or acceleration by warning (e.g.
+        "Nan, Inf or huge value in QACC") and resetting the data to the model's initial
+        state, which would otherwise look like a motion to ``qpos0``; the reset shows in the
+        simulation time, which then does not advance by one timestep per step.
+
         Args:
             states: (B, d) planning states (joint positions).
             setpoints: (B, d) actuator setpoints.
 
         Returns:
-            (B, horizon + 1, d) joint positions, first the start.
+            (B, horizon + 1, d) joint positions, first the start; NaN where the motion diverged.
         """
         states = np.asarray(states, dtype=float)
+        setpoints = np.asarray(setpoints, dtype=float)
         n = len(states)
+        # A non-finite start or setpoint is a diverged motion; it is simulated at rest at 0.
+        bad = ~(np.all(np.isfinite(setpoints), axis=1) & np.all(np.isfinite(states), axis=1))
+        start = np.where(bad[:, None], 0.0, states)
         init = np.tile(self._template, (n, 1))
-        init[:, self._qpos_offset + self.qpos_adr] = states
-        control = np.ascontiguousarray(np.asarray(setpoints, dtype=float)[:, None, :])
+        init[:, self._qpos_offset + self.qpos_adr] = start
+        control = np.ascontiguousarray(np.where(bad[:, None], start, setpoints)[:, None, :])
         threaded = n >= _THREADED_BATCH and len(self._datas) > 1
         out, _ = rollout.rollout(
             self.model,
@@ -130,7 +141,14 @@ class PDController(LocalController):
             persistent_pool=threaded,
         )
         qpos = out[:, :, self._qpos_offset + self.qpos_adr]
-        return np.concatenate([states[:, None, :], qpos], axis=1)
+        dt = float(self.model.opt.timestep)
+        clock = self._template[0] + dt * np.arange(1, self.horizon + 1)
+        reset = np.any(np.abs(out[:, :, 0] - clock) > 0.25 * dt, axis=1)
+        diverged = bad | reset | ~np.all(np.isfinite(out), axis=(1, 2))
+        path = np.concatenate([states[:, None, :], qpos], axis=1)
+        if diverged.any():
+            path[diverged] = np.nan
+        return path
 
     @property
     def substep_seconds(self) -> float:

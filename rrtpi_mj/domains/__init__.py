@@ -46,7 +46,7 @@ def robot_class(name: str) -> type[Robot]:
     Raises:
         ConfigurationError: on an unknown name.
     """
-    if name not in ROBOTS:
+    if not isinstance(name, str) or name not in ROBOTS:
         raise ConfigurationError(f"unknown robot {name!r}; choose one of {', '.join(ROBOTS)}")
     module, cls = ROBOTS[name]
     return getattr(importlib.import_module(module), cls)

@@ -125,12 +125,16 @@ class Transition(NamedTuple):
         terminal: (B,) int8 Terminal codes.
         valid: (B,) False where the extension failed (did not move, or diverged); such
             rows must not enter the tree.
+        diverged: (B,) True where the simulation diverged (a NaN or infinite state, or
+            MuJoCo's reset after an instability warning); None where a domain cannot tell.
+            Diverged rows are also invalid.
     """
 
     next_states: np.ndarray
     rewards: np.ndarray
     terminal: np.ndarray
     valid: np.ndarray
+    diverged: np.ndarray | None = None
 
 
 class Domain(abc.ABC):

@@ -10,6 +10,7 @@ import numpy as np
 from rrtpi_mj.controllers.kinematic import KinematicController
 from rrtpi_mj.domains.base import Domain, StateSpace, Terminal, Transition
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.validation import MIN_STEP, check_box, finite_float
 
 __all__ = ["FreeSpace"]
 
@@ -35,17 +36,31 @@ class FreeSpace(Domain):
         step: float = 1.0,
         gamma: float = 0.9,
     ) -> None:
-        self.space = StateSpace(tuple(low), tuple(high))
-        start_arr = np.asarray(start, dtype=float)
-        if start_arr.shape != (self.space.dim,) or not np.all(
-            (start_arr > np.asarray(self.space.low)) & (start_arr < np.asarray(self.space.high))
-        ):
+        try:
+            lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in (low, high))
+        except (TypeError, ValueError):
+            raise ConfigurationError(f"low and high must be sequences of numbers, got {low!r}, {high!r}") from None
+        self.space = StateSpace(tuple(lo.tolist()), tuple(hi.tolist()))
+        scale = check_box(lo, hi, "low and high")
+        span = hi - lo
+        try:
+            start_arr = np.asarray(start, dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigurationError(f"start must be {self.space.dim} numbers, got {start!r}") from None
+        if start_arr.shape != (self.space.dim,) or not np.all((start_arr > lo) & (start_arr < hi)):
             raise ConfigurationError(f"start {start!r} must lie strictly inside {self.space.low}-{self.space.high}")
+        gamma = finite_float(gamma, "gamma")
         if not 0 <= gamma < 1:
             raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        step = finite_float(step, "step")
+        if step <= 0:
+            raise ConfigurationError(f"step must be positive, got {step!r}")
+        if step < MIN_STEP * scale:
+            raise ConfigurationError(f"step {step:g} is too small for a box of this size; use a larger step")
         self.start = start_arr
-        self.gamma = float(gamma)
-        self.controller = KinematicController(self.space, step)
+        self.gamma = gamma
+        # A step beyond the diagonal moves straight to every target: the same motion, a sane min_move.
+        self.controller = KinematicController(self.space, min(step, float(np.linalg.norm(span))))
         self.step = self.controller.step
         self.min_move = 1e-3 * self.step
         self.state_names = tuple(f"x{i}" for i in range(self.space.dim)) if self.space.dim != 2 else ("x", "y")

@@ -1,17 +1,81 @@
-"""Editing MuJoCo models with MjSpec: region geoms, and motors replaced by position servos."""
+"""Loading and editing MuJoCo models with MjSpec: clear errors on a bad file, region geoms, and
+motors replaced by position servos."""
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.errors import ConfigurationError, ModelError
 from rrtpi_mj.regions import Box, Capsule, Disc, Region
 
-__all__ = ["add_region_geom", "use_position_servos"]
+__all__ = ["add_region_geom", "compile_spec", "load_spec", "model_file", "use_position_servos"]
+
+#: how much of MuJoCo's own message a ModelError quotes
+_MESSAGE_CHARS = 400
+
+
+def _trimmed(message: str) -> str:
+    """MuJoCo's error message on one line, at most _MESSAGE_CHARS long."""
+    text = " ".join(str(message).split())
+    return text if len(text) <= _MESSAGE_CHARS else text[: _MESSAGE_CHARS - 3] + "..."
+
+
+def model_file(path: str | os.PathLike[str]) -> Path:
+    """``path`` as an existing, readable file, or a ModelError that says what is wrong with it.
+
+    Raises:
+        ModelError: the path is not a str or path, does not exist, is a directory or another
+            non-file, or cannot be read.
+    """
+    if isinstance(path, bytes) or not isinstance(path, str | os.PathLike):
+        raise ModelError(f"an MJCF model must be given as a file path (str or pathlib.Path), got {path!r}")
+    if not os.fspath(path).strip():
+        raise ModelError("the MJCF model path is empty; give the path of an .xml file")
+    file = Path(path).expanduser()
+    if not file.exists():
+        raise ModelError(f"MJCF model {str(file)!r} does not exist; check the path (relative to {os.getcwd()!r})")
+    if file.is_dir():
+        raise ModelError(f"MJCF model {str(file)!r} is a directory; give the path of an .xml file in it")
+    if not file.is_file():
+        raise ModelError(f"MJCF model {str(file)!r} is not a regular file")
+    if not os.access(file, os.R_OK):
+        raise ModelError(f"MJCF model {str(file)!r} cannot be read (permission denied)")
+    return file
+
+
+def load_spec(path: str | os.PathLike[str]) -> mujoco.MjSpec:
+    """Parse an MJCF file into a ``mujoco.MjSpec``.
+
+    Args:
+        path: the .xml file.
+
+    Raises:
+        ModelError: naming the file, when it does not exist, is a directory, cannot be read or
+            does not parse (with MuJoCo's parse message, trimmed).
+    """
+    file = model_file(path)
+    try:
+        return mujoco.MjSpec.from_file(str(file))
+    except (ValueError, RuntimeError, UnicodeError, OSError) as exc:
+        raise ModelError(f"MJCF model {str(file)!r} does not parse: {_trimmed(str(exc))}") from exc
+
+
+def compile_spec(spec: mujoco.MjSpec, source: str | os.PathLike[str]) -> mujoco.MjModel:
+    """``spec.compile()``, or a ModelError naming ``source`` with MuJoCo's compiler message.
+
+    Raises:
+        ModelError: if MuJoCo cannot compile the model.
+    """
+    try:
+        return spec.compile()
+    except (ValueError, RuntimeError) as exc:
+        raise ModelError(f"MJCF model {str(source)!r} does not compile: {_trimmed(str(exc))}") from exc
 
 
 def add_region_geom(

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -13,13 +16,13 @@ from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.kinematic import KinematicController
 from rrtpi_mj.controllers.pd import PDController
 from rrtpi_mj.domains.base import StateSpace
-from rrtpi_mj.domains.mjcf import add_region_geom
+from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, model_file
 from rrtpi_mj.domains.robot import Robot, as_regions, check_inside
-from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.errors import ConfigurationError, ModelError
 from rrtpi_mj.regions import Box, Capsule, Region
-from rrtpi_mj.validation import finite_float
+from rrtpi_mj.validation import MIN_STEP, check_box
 
-__all__ = ["CONTROLLERS", "PRESETS", "PuddleWorld"]
+__all__ = ["CONTROLLERS", "JOINTS", "PRESETS", "PuddleWorld", "check_point_mass", "point_mass_bounds"]
 
 CONTROLLERS = ("pd", "kinematic")
 
@@ -41,6 +44,34 @@ GOAL_RGBA = (0.20, 0.72, 0.30, 0.9)
 #: that a node already (nearly) sits on, which the discrete particle set makes common in
 #: dense trees, would otherwise add a duplicate node.
 MIN_MOVE = 1e-3
+#: the slide joints whose positions are the planning state (x, y), in order
+JOINTS = ("root_x", "root_y")
+#: the packaged point-mass model (``model=None``)
+DEFAULT_MODEL = "point_mass_puddle.xml"
+
+
+def point_mass_bounds(bounds: Any) -> tuple[tuple[float, float], tuple[float, float]]:
+    """((x_lo, y_lo), (x_hi, y_hi)) as floats: finite, lo < hi, of sane magnitude and size.
+
+    Raises:
+        ConfigurationError: saying which part of ``bounds`` to change.
+    """
+    shape = "bounds must be ((x_lo, y_lo), (x_hi, y_hi))"
+    try:
+        arr = np.asarray(bounds, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{shape}, two pairs of numbers, got {bounds!r}") from None
+    if arr.shape != (2, 2):
+        raise ConfigurationError(f"{shape}: a 2-D world has two pairs of two numbers, got {bounds!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"{shape} with finite numbers, got {bounds!r}")
+    lo, hi = arr
+    if not np.all(lo < hi):
+        raise ConfigurationError(
+            f"{shape} with lo < hi on both axes (x_lo < x_hi, y_lo < y_hi), got {bounds!r}; swap or widen them"
+        )
+    check_box(lo, hi, "bounds")
+    return (float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1]))
 
 
 class PuddleWorld(Robot):
@@ -63,8 +94,14 @@ class PuddleWorld(Robot):
         gamma: the discount factor, in [0, 1).
         bounds: ((x_lo, y_lo), (x_hi, y_hi)) of the state space.
         step_reward, goal_reward, puddle_reward: the rewards.
-        noise_std: Gaussian setpoint noise of the pd controller, paper units (default 0).
-        horizon: physics steps per pd extension (default 30).
+        noise_std: Gaussian setpoint noise of the pd controller, paper units (default 0), at
+            most the state space's diagonal.
+        horizon: physics steps per pd extension (default 30, at most MAX_HORIZON).
+        model: path of a point-mass MJCF file to use instead of the packaged
+            ``models/point_mass_puddle.xml``. It needs two slide joints ``root_x`` and
+            ``root_y`` (the planning state is their positions) and, for the pd controller,
+            exactly two ``<position>`` actuators, on root_x then root_y; the puddles and the
+            goal are added as visual geoms, and a top-down camera "top" if it has none.
 
     Raises:
         ConfigurationError: on any invalid argument, with what to change.
@@ -104,14 +141,13 @@ class PuddleWorld(Robot):
         puddle_reward: float = -30.0,
         noise_std: float | None = None,
         horizon: int | None = None,
+        model: str | os.PathLike[str] | None = None,
     ) -> None:
         self._record_args(locals())
-        try:
-            lo, hi = bounds
-        except (TypeError, ValueError) as exc:
-            raise ConfigurationError(f"bounds must be ((x_lo, y_lo), (x_hi, y_hi)), got {bounds!r}") from exc
-        corners = Box(lo, hi)  # type: ignore[arg-type]  # validates the pairs: finite, lo < hi
-        lo, hi = corners.lo, corners.hi
+        if model is not None:
+            # An absolute path string: JSON-able, and found again from any working directory.
+            self._args["model"] = str(model_file(model).resolve())
+        lo, hi = point_mass_bounds(bounds)
         self.space = StateSpace(lo, hi)
         self._set_gamma(gamma)
         self._set_rewards(step_reward, goal_reward, puddle_reward)
@@ -128,8 +164,9 @@ class PuddleWorld(Robot):
         self.hazards: tuple[Region, ...] = puddles
         self.start = self._check_start(start)
 
-        self.model = self._build_model()
-        self.qpos_adr = np.array([self.model.joint(n).qposadr[0] for n in ("root_x", "root_y")])
+        self.model_path = model_path(DEFAULT_MODEL) if model is None else Path(self._args["model"])
+        self.model = self._build_model(isinstance(controller, str) and controller == "pd")
+        self.qpos_adr = np.array([self.model.joint(n).qposadr[0] for n in JOINTS])
         self.controller, self.controller_name = self._make_controller(controller, step, noise_std, horizon)
         self.step = self.controller.step
         self.min_move = MIN_MOVE * self.step
@@ -141,17 +178,27 @@ class PuddleWorld(Robot):
         given = self._passed_controller(controller, step, noise_std, horizon)
         if given is not None:
             return given, type(given).__name__
-        step = self._checked_step(step, 1.0)
+        low, high = np.asarray(self.space.low), np.asarray(self.space.high)
+        diagonal = float(np.hypot(*(high - low)))
+        scale = check_box(low, high, "bounds")
+        step = self._checked_step(step, 1.0, smallest=MIN_STEP * scale, largest=diagonal)
         if controller == "kinematic":
-            if noise_std:
+            if self._checked_noise(noise_std, diagonal, "more than the state space's diagonal") != 0:
                 raise ConfigurationError("noise_std needs controller='pd'; the kinematic controller is deterministic")
             if horizon is not None:
                 raise ConfigurationError("horizon needs controller='pd'; the kinematic controller has no physics")
             return KinematicController(self.space, step), "kinematic"
-        noise = 0.0 if noise_std is None else finite_float(noise_std, "noise_std")
-        return PDController(
-            self.model, self.space, step, self.qpos_adr, horizon=30 if horizon is None else horizon, noise_std=noise
-        ), "pd"
+        noise = self._checked_noise(noise_std, diagonal, "more than the state space's diagonal")
+        horizon = self._checked_horizon(horizon, 30)
+        try:
+            pd = PDController(self.model, self.space, step, self.qpos_adr, horizon=horizon, noise_std=noise)
+        except ModelError:
+            raise
+        except ConfigurationError as exc:
+            if self._args.get("model") is None:
+                raise
+            raise ModelError(f"MJCF model {str(self.model_path)!r}: {exc}") from exc
+        return pd, "pd"
 
     @property
     def puddles(self) -> tuple[Region, ...]:
@@ -168,13 +215,99 @@ class PuddleWorld(Robot):
 
     # -- MuJoCo -----------------------------------------------------------------------------
 
-    def _build_model(self) -> mujoco.MjModel:
-        """The point-mass MJCF with the puddles and the goal added as visual geoms."""
-        spec = mujoco.MjSpec.from_file(str(model_path("point_mass_puddle.xml")))
+    def _build_model(self, servos: bool) -> mujoco.MjModel:
+        """The point-mass MJCF with the puddles and the goal added as visual geoms.
+
+        Args:
+            servos: whether the pd controller will drive it (then its actuators must be the
+                two position servos).
+
+        Raises:
+            ModelError: the file is missing or does not parse or compile, or it lacks the
+                joints (or, with ``servos``, the actuators) the robot needs.
+        """
+        path = self.model_path
+        spec = load_spec(path)
+        taken = {g.name for g in spec.geoms}
+        clash = sorted(n for n in taken if n == "goal" or n.startswith("puddle_"))
+        if clash:
+            raise ModelError(
+                f"MJCF model {str(path)!r} already has geoms named {clash}; the goal and puddle geoms are "
+                "added under those names: rename them"
+            )
+        if not any(c.name == self.camera for c in spec.cameras):
+            self._add_camera(spec)
         add_region_geom(spec, self.goal, "goal", GOAL_RGBA, 0.06)
         for i, puddle in enumerate(self.puddles):
             add_region_geom(spec, puddle, f"puddle_{i}", PUDDLE_RGBA, 0.05 + 0.002 * i)
-        return spec.compile()
+        model = compile_spec(spec, path)
+        check_point_mass(model, path, servos)
+        return model
+
+    def _add_camera(self, spec: mujoco.MjSpec) -> None:
+        """A top-down camera named ``camera`` that sees the whole state space (for videos)."""
+        low, high = np.asarray(self.space.low), np.asarray(self.space.high)
+        center = (low + high) / 2
+        height = 1.35 * float(np.max(high - low)) / (2 * math.tan(math.radians(22.5)))
+        camera = spec.worldbody.add_camera()
+        camera.name = self.camera
+        camera.pos = [float(center[0]), float(center[1]), height]
+        camera.fovy = 45.0
 
     def config(self) -> dict[str, Any]:
-        return {**self.base_config(), "puddles": [p.to_dict() for p in self.puddles]}
+        return {
+            **self.base_config(),
+            "puddles": [p.to_dict() for p in self.puddles],
+            "model": DEFAULT_MODEL if self._args.get("model") is None else str(self.model_path),
+        }
+
+
+def check_point_mass(model: mujoco.MjModel, path: str | os.PathLike[str], servos: bool) -> None:
+    """Refuse a point-mass model that lacks what PuddleWorld needs, naming what is missing.
+
+    Args:
+        model: the compiled model.
+        path: its file, for messages.
+        servos: also require the pd controller's actuators: exactly one ``<position>`` servo
+            (kp > 0, kv >= 0) per joint, on root_x then root_y.
+
+    Raises:
+        ModelError: naming the file and the missing or wrong element.
+    """
+    where = f"MJCF model {str(path)!r}"
+    for name, axis in zip(JOINTS, ("x", "y"), strict=True):
+        joint_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if joint_id < 0:
+            raise ModelError(
+                f"{where} has no joint named {name!r}: the point mass needs two slide joints root_x and root_y "
+                f'(add <joint name="{name}" type="slide" axis="{"1 0 0" if axis == "x" else "0 1 0"}"/>)'
+            )
+        if model.jnt_type[joint_id] != mujoco.mjtJoint.mjJNT_SLIDE:
+            kind = mujoco.mjtJoint(model.jnt_type[joint_id]).name.removeprefix("mjJNT_").lower()
+            raise ModelError(
+                f"{where}: joint {name!r} must be a slide joint (its position is the {axis} state), not {kind}"
+            )
+    if not servos:
+        return
+    if model.nu != len(JOINTS):
+        raise ModelError(
+            f"{where} has {model.nu} actuator(s); the pd controller needs exactly two <position> actuators, "
+            "on root_x then root_y (or use controller='kinematic')"
+        )
+    for i, name in enumerate(JOINTS):
+        joint_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        on_joint = model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[i, 0] == joint_id
+        servo = (
+            model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
+            and model.actuator_gainprm[i, 0] > 0
+            and model.actuator_biasprm[i, 1] < 0
+        )
+        if not (on_joint and servo):
+            label = model.actuator(i).name or f"#{i}"
+            raise ModelError(
+                f"{where}: actuator {i} ({label}) must be a <position> servo with kp > 0 on joint {name!r} "
+                f"(the pd controller drives root_x with actuator 0 and root_y with actuator 1)"
+            )
+        gains = (float(model.actuator_gainprm[i, 0]), float(-model.actuator_biasprm[i, 2]))
+        if not all(math.isfinite(g) for g in gains) or gains[1] < 0:
+            raise ModelError(f"{where}: actuator {i} must have finite kp > 0 and kv >= 0, got kp, kv = {gains}")

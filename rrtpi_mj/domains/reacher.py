@@ -12,11 +12,11 @@ import numpy as np
 from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.pd import PDController
 from rrtpi_mj.domains.base import StateSpace
-from rrtpi_mj.domains.mjcf import add_region_geom, use_position_servos
+from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, use_position_servos
 from rrtpi_mj.domains.robot import Robot, as_regions, check_inside
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.regions import Disc, Region
-from rrtpi_mj.validation import finite_float, positive_int
+from rrtpi_mj.validation import finite_float
 
 __all__ = ["CONTROLLERS", "PRESETS", "Reacher", "reacher_xml_path"]
 
@@ -44,6 +44,9 @@ PD_STEP = 0.1  # radians in joint space
 MINK_STEP = 0.02  # metres of fingertip motion
 #: An extension must move the joints at least this far (radians) to count.
 MIN_MOVE = 1e-4
+#: The largest setpoint noise, radians: beyond a few turns every noisy extension spins the
+#: arm around or diverges (and is refused), and at 1e300 MuJoCo rejects the controls outright.
+MAX_NOISE = 100.0
 TARGET_RGBA = (0.20, 0.72, 0.30, 0.6)
 OBSTACLE_RGBA = (0.75, 0.22, 0.20, 0.8)
 #: The dm_control arena's walls are at +-0.3 m.
@@ -87,8 +90,9 @@ class Reacher(Robot):
             (default 0.02).
         gamma: the discount factor, in [0, 1).
         step_reward, goal_reward, obstacle_reward: the rewards.
-        noise_std: Gaussian noise on the servo setpoints per extension, radians (default 0).
-        horizon: physics steps per extension (default 25, i.e. 0.5 s).
+        noise_std: Gaussian noise on the servo setpoints per extension, radians (default 0,
+            at most MAX_NOISE).
+        horizon: physics steps per extension (default 25, i.e. 0.5 s; at most MAX_HORIZON).
 
     Raises:
         ConfigurationError: on any invalid argument, with what to change.
@@ -136,16 +140,20 @@ class Reacher(Robot):
         self._record_args(locals())
         self._set_gamma(gamma)
         self._set_rewards(step_reward, goal_reward, obstacle_reward)
-        spec = mujoco.MjSpec.from_file(reacher_xml_path())
-        self._kinematics(spec.compile())
+        xml = reacher_xml_path()
+        spec = load_spec(xml)
+        self._kinematics(compile_spec(spec, xml))
 
         try:
             center = tuple(float(c) for c in target)
         except (TypeError, ValueError):
             raise ConfigurationError(f"target must be a pair (x, y) of metres, got {target!r}") from None
-        if len(center) != 2:
-            raise ConfigurationError(f"target must be a pair (x, y) of metres, got {target!r}")
-        goal = Disc(center, finite_float(target_radius, "target_radius"))
+        if len(center) != 2 or not all(np.isfinite(center)):
+            raise ConfigurationError(f"target must be a pair (x, y) of finite metres, got {target!r}")
+        radius = finite_float(target_radius, "target_radius")
+        if radius <= 0:
+            raise ConfigurationError(f"target_radius must be a positive number of metres, got {target_radius!r}")
+        goal = Disc(center, radius)
         obstacles = as_regions(obstacles, "obstacles")
         self._args["obstacles"] = obstacles
         arena = ((-ARENA, -ARENA), (ARENA, ARENA))
@@ -197,7 +205,7 @@ class Reacher(Robot):
         target.rgba = list(TARGET_RGBA)
         for i, obstacle in enumerate(self.hazards):
             add_region_geom(spec, obstacle, f"obstacle_{i}", OBSTACLE_RGBA, 0.01, thickness=0.01)
-        return spec.compile()
+        return compile_spec(spec, reacher_xml_path())
 
     def _make_controller(
         self, controller: Any, step: float | None, noise_std: float | None, horizon: int | None
@@ -205,9 +213,23 @@ class Reacher(Robot):
         given = self._passed_controller(controller, step, noise_std, horizon)
         if given is not None:
             return given, type(given).__name__
-        step = self._checked_step(step, PD_STEP if controller == "pd" else MINK_STEP)
-        noise = 0.0 if noise_std is None else finite_float(noise_std, "noise_std")
-        horizon = HORIZON if horizon is None else positive_int(horizon, "horizon")
+        if controller == "pd":
+            # A step must be able to move the joints min_move; none is longer than the space's
+            # wrap-aware diameter (half a turn of the shoulder, the wrist's whole range).
+            wrist = self.space.high[1] - self.space.low[1]
+            step = self._checked_step(
+                step, PD_STEP, smallest=2 * MIN_MOVE, largest=float(np.hypot(np.pi, wrist)), unit=" rad"
+            )
+        else:
+            # The fingertip moves at most |J| dq <= 2 * reach * dq, so a fingertip step below
+            # 2 * reach * min_move cannot move the joints min_move (twice that is required); no two
+            # fingertip points are farther apart than 2 * reach (a longer step aims at the sample itself).
+            arm = self.reach[1]
+            step = self._checked_step(step, MINK_STEP, smallest=4 * arm * MIN_MOVE, largest=2 * arm, unit=" m")
+        noise = self._checked_noise(
+            noise_std, MAX_NOISE, "beyond a few turns every noisy extension spins the arm around or diverges", " rad"
+        )
+        horizon = self._checked_horizon(horizon, HORIZON)
         qpos_adr = self.qpos_adr
         if controller == "pd":
             return PDController(self.model, self.space, step, qpos_adr, horizon=horizon, noise_std=noise), "pd"

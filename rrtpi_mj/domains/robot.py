@@ -25,17 +25,24 @@ import numpy as np
 from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry, padded_bounds
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.regions import Region, region_from_dict
-from rrtpi_mj.validation import finite_float
+from rrtpi_mj.validation import finite_float, positive_int
 
 if TYPE_CHECKING:
     import mujoco
 
     from rrtpi_mj.controllers.base import LocalController
 
-__all__ = ["Robot", "Stop", "as_regions", "check_inside"]
+__all__ = ["MAX_HORIZON", "MAX_REWARD", "Robot", "Stop", "as_regions", "check_inside"]
 
 _GOAL, _HAZARD = int(Terminal.GOAL), int(Terminal.HAZARD)
 RobotT = TypeVar("RobotT", bound="Robot")
+
+#: the most physics steps one extension may simulate: a larger horizon makes every extension
+#: (and the rollout's state buffer, batch x horizon x state) so long that a run never ends
+MAX_HORIZON = 10_000
+#: the largest reward magnitude: V is bounded by max |r| / (1 - gamma), and the regressor's
+#: squared errors of larger values overflow float64 (scikit-learn then refuses the targets)
+MAX_REWARD = 1e100
 
 
 def as_regions(regions: Any, what: str) -> tuple[Region, ...]:
@@ -131,7 +138,7 @@ class Robot(Domain):
         Raises:
             ConfigurationError: on an unknown preset or option name.
         """
-        if name not in cls.PRESETS:
+        if not isinstance(name, str) or name not in cls.PRESETS:
             raise ConfigurationError(f"unknown preset {name!r}; choose one of {', '.join(cls.PRESETS)}")
         known = set(inspect.signature(cls.__init__).parameters) - {"self"}
         unknown = sorted(set(overrides) - known)
@@ -152,8 +159,24 @@ class Robot(Domain):
                     raise ConfigurationError(
                         f"{name} is set by the LocalController instance you passed; set it there, not here"
                     )
+            given_step = getattr(controller, "step", None)
+            if (
+                isinstance(given_step, bool)
+                or not isinstance(given_step, int | float | np.number)
+                or not np.isfinite(given_step)
+                or given_step <= 0
+            ):
+                raise ConfigurationError(
+                    f"the LocalController you passed must have a positive finite step, got {given_step!r}"
+                )
+            space = getattr(controller, "space", None)
+            if space is not None and space != self.space:
+                raise ConfigurationError(
+                    f"the LocalController you passed plans in {space}, not in this robot's {self.space}; "
+                    "build it with the robot's state space"
+                )
             return controller
-        if controller not in self.CONTROLLERS:
+        if not isinstance(controller, str) or controller not in self.CONTROLLERS:
             raise ConfigurationError(
                 f"unknown controller {controller!r}; choose one of {', '.join(self.CONTROLLERS)} "
                 "or pass a LocalController"
@@ -161,17 +184,68 @@ class Robot(Domain):
         return None
 
     @staticmethod
-    def _checked_step(step: float | None, default: float) -> float:
-        """The controller's step: ``default`` when unset, else a positive finite number."""
+    def _checked_step(
+        step: float | None, default: float, *, smallest: float = 0.0, largest: float = np.inf, unit: str = ""
+    ) -> float:
+        """The controller's step: ``default`` when unset, else a positive finite number.
+
+        Args:
+            step: the caller's step, or None.
+            default: the robot's default step.
+            smallest: refuse a step below this (a step too small for floating point, or for
+                any extension to move ``min_move``).
+            largest: clip the step to this: the longest move any extension can ask for (a
+                step longer than every distance in the space moves to the target itself, so
+                clipping changes no motion, only keeps ``min_move`` and the bounds' slack,
+                which scale with the step, sane).
+            unit: the step's unit, for messages.
+        """
         value = default if step is None else finite_float(step, "step")
         if value <= 0:
             raise ConfigurationError(f"step must be positive, got {step!r}")
+        if value < smallest:
+            raise ConfigurationError(
+                f"step {value:g}{unit} is too small: no extension could move the smallest counted distance; "
+                f"use a step >= {smallest:.3g}{unit}"
+            )
+        return float(min(value, largest))
+
+    @staticmethod
+    def _checked_noise(noise_std: float | None, largest: float, why: str, unit: str = "") -> float:
+        """The controller's setpoint noise: 0 when unset, else a finite number in [0, largest].
+
+        Args:
+            noise_std: the caller's noise, or None.
+            largest: the most the robot accepts.
+            why: why larger noise makes no sense, for the message.
+            unit: the noise's unit, for messages.
+        """
+        if noise_std is None:
+            return 0.0
+        value = finite_float(noise_std, "noise_std")
+        if value < 0:
+            raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
+        if value > largest:
+            raise ConfigurationError(
+                f"noise_std {value:g}{unit} is too large ({why}); use noise_std <= {largest:.4g}{unit}"
+            )
         return value
 
+    @staticmethod
+    def _checked_horizon(horizon: int | None, default: int) -> int:
+        """The physics steps per extension: ``default`` when unset, else an int in [1, MAX_HORIZON]."""
+        return default if horizon is None else positive_int(horizon, "horizon", maximum=MAX_HORIZON)
+
     def _set_rewards(self, step: float, goal: float, hazard: float) -> None:
-        self.step_reward = finite_float(step, "step_reward")
-        self.goal_reward = finite_float(goal, "goal_reward")
-        self.hazard_reward = finite_float(hazard, f"{self.hazard_name}_reward")
+        rewards = []
+        for value, name in ((step, "step_reward"), (goal, "goal_reward"), (hazard, f"{self.hazard_name}_reward")):
+            number = finite_float(value, name)
+            if abs(number) > MAX_REWARD:
+                raise ConfigurationError(
+                    f"{name} must have magnitude <= {MAX_REWARD:g} (V would overflow), got {value!r}; rescale them"
+                )
+            rewards.append(number)
+        self.step_reward, self.goal_reward, self.hazard_reward = rewards
 
     def _set_gamma(self, gamma: float) -> None:
         self.gamma = finite_float(gamma, "gamma")
@@ -182,7 +256,10 @@ class Robot(Domain):
         """The start as a (d,) array: finite, inside the state space, not terminal."""
         d = self.space.dim
         try:
-            arr = np.asarray(start, dtype=float)
+            raw = np.asarray(start)
+            if raw.dtype.kind not in "iuf":  # no bools, strings or arbitrary objects
+                raise TypeError("start")
+            arr = raw.astype(float)
         except (TypeError, ValueError) as exc:
             raise ConfigurationError(f"start must be {d} numbers, got {start!r}") from exc
         if arr.shape != (d,) or not np.all(np.isfinite(arr)):
@@ -303,20 +380,25 @@ class Robot(Domain):
         """ExtendTowards for a batch (see ``Domain.extend``).
 
         Next states come back normalised (wrapped angles in [low, high)). An extension is
-        invalid (it never enters the tree) when its motion is not finite, leaves the state
-        space's bounds on a coordinate that does not wrap by more than ``BOUNDS_SLACK``
-        times the step, turns a wrapped one by a full period or more (both signs of a
-        diverged or unstable simulation, which MuJoCo resets with a warning), or moves
-        less than ``min_move``. Next states within the slack are clipped back in.
+        invalid (it never enters the tree) when its simulation diverged (the controller
+        returns NaN for it, e.g. after MuJoCo's instability reset; ``Transition.diverged``
+        says which), when its motion leaves the state space's bounds on a coordinate that
+        does not wrap by more than ``BOUNDS_SLACK`` times the step or turns a wrapped one by
+        a full period or more (signs of an unstable simulation), or when it moves less than
+        ``min_move``. Next states within the slack are clipped back in.
         """
         states = np.asarray(states, dtype=float)
         path = self.controller.move(states, np.asarray(targets, dtype=float), rng)
+        # A diverged simulation (the controllers return NaN for it) is refused and counted;
+        # its row is replaced by a motion that stays at its start, so nothing below sees NaN.
+        diverged = ~np.all(np.isfinite(path), axis=(1, 2))
+        if diverged.any():
+            path = np.where(diverged[:, None, None], states[:, None, :], path)
         next_states, codes, _ = self.stop_at_regions(path)
-        finite = np.all(np.isfinite(path), axis=(1, 2))
         inside = self._motion_in_bounds(states, path)
         next_states = self.space.normalize(np.clip(next_states, self._low_free, self._high_free))
-        valid = finite & inside & (self.space.distance(states, next_states) >= self.min_move)
-        return Transition(next_states, self.reward_of(codes), codes, valid)
+        valid = ~diverged & inside & (self.space.distance(states, next_states) >= self.min_move)
+        return Transition(next_states, self.reward_of(codes), codes, valid, diverged)
 
     #: how far (in steps) a motion may stray past a bound before the extension is refused
     BOUNDS_SLACK: ClassVar[float] = 0.01
@@ -381,8 +463,16 @@ class Robot(Domain):
             ConfigurationError: the config is not this robot's, or was made with a custom
                 LocalController instance (which cannot be rebuilt from JSON).
         """
-        if config.get("type") != cls.__name__ or "args" not in config:
-            raise ConfigurationError(f"not a {cls.__name__} config (type {config.get('type')!r}, or no 'args')")
+        if not isinstance(config, Mapping):
+            raise ConfigurationError(f"a {cls.__name__} config must be a mapping (from config()), got {config!r}")
+        if config.get("type") != cls.__name__ or not isinstance(config.get("args"), Mapping):
+            raise ConfigurationError(f"not a {cls.__name__} config (type {config.get('type')!r}, or no 'args' mapping)")
+        known = set(inspect.signature(cls.__init__).parameters) - {"self"}
+        unknown = sorted(set(config["args"]) - known)
+        if unknown:
+            raise ConfigurationError(
+                f"unknown {cls.__name__} option(s) {unknown} in the config; the options are {sorted(known)}"
+            )
         args = {k: _decode(v) for k, v in config["args"].items()}
         if not isinstance(args.get("controller", ""), str):
             raise ConfigurationError("this robot was built with a custom LocalController; rebuild it in Python")
@@ -428,6 +518,8 @@ def _encode(value: Any) -> Any:
 def _decode(value: Any) -> Any:
     if isinstance(value, dict) and set(value) == {"region"}:
         return region_from_dict(value["region"])
+    if isinstance(value, dict):
+        return {k: _decode(v) for k, v in value.items()}
     if isinstance(value, list):
         return [_decode(v) for v in value]
     if isinstance(value, str) and value.startswith("<") and value.endswith(">"):

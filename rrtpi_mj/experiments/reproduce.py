@@ -50,8 +50,17 @@ def reproduce_jobs(
         for method in methods:
             for it, n in configs:
                 for seed in range(runs):
-                    job_ = dict(controller=controller, iterations=it, samples=n, seed=seed, robot_options=options)
-                    jobs.append(Job(method, **job_, **job))
+                    jobs.append(
+                        Job(
+                            method,
+                            controller=controller,
+                            iterations=it,
+                            samples=n,
+                            seed=seed,
+                            robot_options=options,
+                            **job,
+                        )
+                    )
     return jobs
 
 

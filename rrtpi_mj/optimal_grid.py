@@ -1,0 +1,1273 @@
+"""The reference optimum of a 2-D robot whose goal and hazards live in a workspace (the reacher arm).
+
+``grid_optimal_path(robot)`` brackets the length of the shortest path in the planning space
+(Euclidean, wrapped coordinates the short way: ``robot.space.path_length``) from the robot's
+start to a state whose workspace point ``robot.workspace(q)`` touches the goal, through states
+whose workspace point lies in no hazard. Regions are open sets, as everywhere in the project: a
+path may touch a hazard's boundary, and the goal counts as reached on touching its boundary (the
+infimum over paths that enter it). Non-wrapped coordinates keep to their bounds (the reacher's
+wrist range); wrapped ones (its shoulder) go round. It returns an ``OptimalPath``: a feasible
+path, its length (the upper bound) and a lower bound, so that
+``lower_bound <= optimum <= length``.
+
+Certificates. The workspace map f is known in closed form for the project's two robots: the
+identity (the point mass) and a planar two-link chain (``robot.base``, ``robot.links``; both
+checked against ``robot.workspace``), with its Jacobian J and the bound
+``|d^2/dt^2 f(q + t d)| <= M(d) = |l1| d1^2 + |l2| (d1 + d2)^2`` (0 for the identity). Every
+region (Box, Disc, Capsule) is convex, so its signed distance sd is convex and 1-Lipschitz.
+
+* A straight joint-space segment maps to a workspace curve within ``M(d) / 8`` of the chord
+  between its ends' images (the linear-interpolation error bound). So a segment avoids an open
+  convex region when that chord's exact distance to the region exceeds ``M(d) / 8``, and lies
+  inside it when both ends lie deeper than ``M(d) / 8`` (sd is convex along the chord). A
+  segment is cut into pieces, halved where needed, until every piece passes; else it is refused.
+* A lattice cell (a box of half-widths w around c) misses a region when
+  ``sd(f(c)) - |J^T grad sd| . w - M(w) / 2 > 0`` (convexity of sd and the Taylor remainder),
+  and lies inside it when the largest sd at the corners of the linearised image, plus
+  ``M(w) / 2``, is negative.
+
+Upper bound: a path every segment of which is certified. The hazards' sampled preimages,
+dilated by a margin and by every cell the cell test cannot clear, are traced into polygons; the
+shortest path around them (visibility graph, Dijkstra) to the goal's traced preimage is the
+first guess, the lower bound's relaxed route pushed out of the hazards the second. Each is
+certified segment by segment and pulled tight: vertices move toward their neighbours' midpoint
+or slide along a segment, as far as the certificate allows; midpoints are inserted and straight
+runs merged; the end slides along the goal's boundary to the nearest point seen from the last
+vertex (the first entry into the goal along the last leg, found by bisection, so the end lies
+inside the goal: ``robot.classify`` says GOAL). ``length`` is the shorter tightened path's.
+
+Lower bound: the optimum of a relaxed problem, which is no longer than the true one.
+
+* Each hazard's preimage is traced, at a depth ``1.01 max M / 8`` inside it, into simple
+  polygons whose edges are certified inside the hazard; a feasible path starts outside a polygon
+  and can never cross its boundary, so it never enters it. Polygons that wind round a wrapped
+  coordinate or hold the start are left out, and so are the bounds of non-wrapped coordinates:
+  each only relaxes the problem further.
+* The goal's preimage is covered by boxes: the lattice cells the cell test does not clear,
+  refined 16 x 16 where it cannot decide, less the sub-cells it clears.
+* The relaxed optimum is a polyline that bends only at convex polygon vertices, each edge
+  tangent to the polygon at its ends; its last leg leaves the last vertex v tangentially and
+  crosses no polygon. So the lower bound is the minimum over the start and those vertices of
+  (v's visibility-graph distance from the start) + (the distance from v to the nearest covering
+  box that is not certainly hidden from v). A box is hidden when the directions to its four
+  corners all point into v's polygon (or all out of its opposite side), or when the segments to
+  its corners all cross properly one polygon edge, or the chord between the two neighbours of a
+  polygon vertex that bulges toward v (either region is a convex shadow that no straight leg
+  crosses without passing through the polygon). A visibility edge is dropped only when it
+  certainly crosses a polygon's interior (a proper crossing of an edge, or a midpoint strictly
+  inside). Each of these tests errs only toward "visible", which can only lower the bound.
+
+Both bounds are therefore rigorous up to floating-point rounding (every test carries a small
+tolerance, 1e-10 relative); nothing is fitted or estimated, and ``exact`` is False. The gap
+shrinks roughly as 1/cells: on the reacher presets it is about 0.004 rad (easy) and 0.002 rad
+(hard) at the default 512 cells, for about 1.5 s of CPU time and 0.4 GB of memory.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
+
+from rrtpi_mj.domains.base import Terminal
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.optimal import OptimalPath
+from rrtpi_mj.regions import Box, Capsule, Disc, Region
+from rrtpi_mj.validation import positive_int
+
+__all__ = ["DEFAULT_CELLS", "grid_optimal_path"]
+
+#: lattice samples along the state space's longest axis
+DEFAULT_CELLS = 512
+MIN_CELLS = 16
+MAX_CELLS = 4096
+#: sub-cells per side where the goal's boundary cells are refined for the lower bound
+_REFINE = 16
+#: how far (in cells) a simplified polygon edge may stray from the traced points it replaces
+_SIMPLIFY_TOLERANCE = 0.0625
+#: how many traced points one simplified edge may replace at most
+_SIMPLIFY_SPAN = 48
+#: halvings of a segment piece before the certificate gives up on it
+_MAX_DEPTH = 12
+#: rounds of the upper bound's tightening (insert midpoints, relax, merge)
+_ROUNDS = 5
+_SWEEPS = 12
+
+
+# -- geometry helpers --------------------------------------------------------------------------
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p to the closed segments a-b (broadcast over leading axes)."""
+    d = b - a
+    dd = _dot(d, d)
+    t = np.clip(_dot(p - a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - a - t[..., None] * d, axis=-1)
+
+
+def _segment_segment_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Distance between closed segments a-b and c-d; 0 where they meet (or are collinear)."""
+    ab, cd = b - a, d - c
+    o1, o2 = _cross(ab, c - a), _cross(ab, d - a)
+    o3, o4 = _cross(cd, a - c), _cross(cd, b - c)
+    meet = (o1 * o2 <= 0) & (o3 * o4 <= 0)
+    dist = np.minimum(
+        np.minimum(_point_segment_distance(a, c, d), _point_segment_distance(b, c, d)),
+        np.minimum(_point_segment_distance(c, a, b), _point_segment_distance(d, a, b)),
+    )
+    return np.where(meet, 0.0, dist)
+
+
+class _Shape:
+    """A convex region's signed distance, a subgradient of it, and chord-region distances."""
+
+    def __init__(self, region: Region) -> None:
+        self.box: tuple[np.ndarray, np.ndarray] | None = None
+        if isinstance(region, Disc):
+            c = np.asarray(region.center, dtype=float)
+            self.core, self.radius = (c, c), float(region.radius)
+        elif isinstance(region, Capsule):
+            self.core = (np.asarray(region.a, dtype=float), np.asarray(region.b, dtype=float))
+            self.radius = float(region.radius)
+        elif isinstance(region, Box):
+            lo, hi = np.asarray(region.lo, dtype=float), np.asarray(region.hi, dtype=float)
+            self.box = (lo, hi)
+            self.core, self.radius = ((lo + hi) / 2, (lo + hi) / 2), 0.0
+        else:
+            raise ConfigurationError(f"grid_optimal_path handles Box, Disc and Capsule regions, not {region!r}")
+
+    def _foot(self, p: np.ndarray) -> np.ndarray:
+        a, b = self.core
+        d = b - a
+        dd = float(d @ d)
+        t = np.clip(((p - a) @ d) / dd, 0.0, 1.0) if dd > 0 else np.zeros(p.shape[:-1])
+        return a + t[..., None] * d
+
+    def sd(self, p: np.ndarray) -> np.ndarray:
+        """Signed distance of workspace points (..., 2): negative inside."""
+        if self.box is not None:
+            lo, hi = self.box
+            q = np.abs(p - (lo + hi) / 2) - (hi - lo) / 2
+            outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+            return outside + np.minimum(np.max(q, axis=-1), 0.0)
+        return np.linalg.norm(p - self._foot(p), axis=-1) - self.radius
+
+    def grad(self, p: np.ndarray) -> np.ndarray:
+        """A subgradient of ``sd`` at p (..., 2)."""
+        if self.box is not None:
+            lo, hi = self.box
+            rel = p - (lo + hi) / 2
+            sign = np.where(rel >= 0, 1.0, -1.0)
+            q = np.abs(rel) - (hi - lo) / 2
+            pos = np.maximum(q, 0.0)
+            norm = np.linalg.norm(pos, axis=-1, keepdims=True)
+            inner = np.where(np.argmax(q, axis=-1)[..., None] == np.arange(2), sign, 0.0)
+            return np.where(norm > 0, sign * pos / np.where(norm > 0, norm, 1.0), inner)
+        v = p - self._foot(p)
+        norm = np.linalg.norm(v, axis=-1, keepdims=True)
+        return np.where(norm > 0, v / np.where(norm > 0, norm, 1.0), 0.0)
+
+    def chord_distance(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """Distance from the closed segments p0-p1 to the region's closure (0 where they meet)."""
+        if self.box is None:
+            a, b = self.core
+            dist = _segment_segment_distance(p0, p1, np.broadcast_to(a, p0.shape), np.broadcast_to(b, p0.shape))
+            return np.maximum(dist - self.radius, 0.0)
+        lo, hi = self.box
+        corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+        inside = np.all((p0 >= lo) & (p0 <= hi), axis=-1) | np.all((p1 >= lo) & (p1 <= hi), axis=-1)
+        dist = np.minimum(self._box_distance(p0), self._box_distance(p1))
+        for k in range(4):
+            c0, c1 = np.broadcast_to(corners[k], p0.shape), np.broadcast_to(corners[(k + 1) % 4], p0.shape)
+            dist = np.minimum(dist, _segment_segment_distance(p0, p1, c0, c1))
+        return np.where(inside, 0.0, dist)
+
+    def _box_distance(self, p: np.ndarray) -> np.ndarray:
+        assert self.box is not None
+        lo, hi = self.box
+        return np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0), axis=-1)
+
+
+class _Kinematics:
+    """The workspace map of a point robot (the identity) or a planar two-link arm, with its
+    Jacobian and a bound on its second derivative along straight lines."""
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+        space = robot.space
+        low, high = np.asarray(space.low, dtype=float), np.asarray(space.high, dtype=float)
+        probe = np.stack(np.meshgrid(np.linspace(0.05, 0.95, 5), np.linspace(0.05, 0.95, 5)), -1).reshape(-1, 2)
+        probe = low + probe * (high - low)
+        tips = np.asarray(robot.workspace(probe), dtype=float)
+        self.l1 = self.l2 = 0.0
+        self.base = np.zeros(2)
+        self.links = np.zeros((2, 2))
+        if not getattr(robot, "workspace_names", ()):
+            self.identity = True
+            expected = probe
+        else:
+            self.identity = False
+            links, base = getattr(robot, "links", None), getattr(robot, "base", None)
+            if links is None or base is None or np.shape(links) != (2, 2) or np.shape(base) != (2,):
+                raise ConfigurationError(
+                    f"grid_optimal_path knows the workspace maps of point robots and planar two-link arms "
+                    f"(with base and links); {type(robot).__name__} is neither"
+                )
+            self.links = np.asarray(links, dtype=float)
+            self.base = np.asarray(base, dtype=float)
+            self.l1, self.l2 = (float(x) for x in np.linalg.norm(self.links, axis=1))
+            expected = self._chain(probe)
+        scale = 1.0 + float(np.max(np.abs(expected)))
+        if tips.shape != expected.shape or not np.allclose(tips, expected, rtol=0, atol=1e-9 * scale):
+            raise ConfigurationError(
+                f"the workspace map of {type(robot).__name__} is not the one grid_optimal_path assumes "
+                "(the identity, or a planar two-link chain from base with links)"
+            )
+        #: a Lipschitz constant of the map, for messages and the outer margin
+        self.lipschitz = 1.0 if self.identity else math.hypot(self.l1 + self.l2, self.l2)
+
+    def _chain(self, q: np.ndarray) -> np.ndarray:
+        e1, e2 = self._elbow_hand(q)
+        return self.base + e1 + e2
+
+    def _elbow_hand(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def rotate(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
+            c, s = np.cos(angle), np.sin(angle)
+            return np.stack([c * v[0] - s * v[1], s * v[0] + c * v[1]], axis=-1)
+
+        return rotate(self.links[0], q[..., 0]), rotate(self.links[1], q[..., 0] + q[..., 1])
+
+    def tip(self, q: np.ndarray) -> np.ndarray:
+        """(..., 2) the robot's own workspace map."""
+        q = np.asarray(q, dtype=float)
+        return np.asarray(self.robot.workspace(q.reshape(-1, 2)), dtype=float).reshape(q.shape)
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """(..., 2, 2) d tip / d q (column k: the derivative along coordinate k)."""
+        if self.identity:
+            return np.broadcast_to(np.eye(2), (*q.shape[:-1], 2, 2))
+        e1, e2 = self._elbow_hand(q)
+
+        def perp(v: np.ndarray) -> np.ndarray:
+            return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+
+        return np.stack([perp(e1 + e2), perp(e2)], axis=-1)
+
+    def curvature(self, d: np.ndarray) -> np.ndarray:
+        """(...) a bound on |d^2/dt^2 f(q + t d)| for displacements d (..., 2), at any q."""
+        if self.identity:
+            return np.zeros(d.shape[:-1])
+        return self.l1 * d[..., 0] ** 2 + self.l2 * (d[..., 0] + d[..., 1]) ** 2
+
+
+# -- polygons ------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Polygon:
+    """A simple counter-clockwise polygon (K, 2) in unwrapped planning coordinates."""
+
+    vertices: np.ndarray
+    #: (K,) whether a path may use the vertex (False where it stands in for the lattice's edge)
+    usable: np.ndarray
+
+
+def _signed_area(poly: np.ndarray) -> float:
+    return 0.5 * float(np.sum(_cross(poly, np.roll(poly, -1, axis=0))))
+
+
+def _is_simple(poly: np.ndarray) -> bool:
+    """Whether no two non-adjacent edges of the closed polygon meet."""
+    k = len(poly)
+    if k < 3:
+        return False
+    a, b = poly, np.roll(poly, -1, axis=0)
+    i, j = np.triu_indices(k, k=2)
+    keep = ~((i == 0) & (j == k - 1))
+    i, j = i[keep], j[keep]
+    if not len(i):
+        return True
+    return not bool(np.any(_segments_meet(a[i], b[i], a[j], b[j])))
+
+
+def _segments_meet(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Whether closed segments a-b and c-d share a point (exact orientation tests)."""
+    ab, cd = b - a, d - c
+    o1, o2 = _cross(ab, c - a), _cross(ab, d - a)
+    o3, o4 = _cross(cd, a - c), _cross(cd, b - c)
+    proper = (o1 * o2 < 0) & (o3 * o4 < 0)
+
+    def on(p: np.ndarray, q: np.ndarray, r: np.ndarray, o: np.ndarray) -> np.ndarray:
+        # r on segment p-q, given that it is collinear with it (o == 0)
+        lo, hi = np.minimum(p, q), np.maximum(p, q)
+        return (o == 0) & np.all((r >= lo) & (r <= hi), axis=-1)
+
+    return proper | on(a, b, c, o1) | on(a, b, d, o2) | on(c, d, a, o3) | on(c, d, b, o4)
+
+
+def _points_in_polygons(points: np.ndarray, edges: np.ndarray, owner: np.ndarray, count: int, eps: float) -> np.ndarray:
+    """(N,) whether each point lies strictly inside (by more than eps) any of the polygons whose
+    edges (E, 2, 2) belong to polygon ``owner`` (E,) of ``count``."""
+    if not len(edges) or not len(points):
+        return np.zeros(len(points), dtype=bool)
+    p = points[:, None, :]
+    a, b = edges[None, :, 0], edges[None, :, 1]
+    straddle = (a[..., 1] > p[..., 1]) != (b[..., 1] > p[..., 1])
+    dy = b[..., 1] - a[..., 1]
+    x_cross = a[..., 0] + (p[..., 1] - a[..., 1]) * (b[..., 0] - a[..., 0]) / np.where(dy != 0, dy, 1.0)
+    hits = (straddle & (x_cross > p[..., 0])).astype(np.int64)
+    per_polygon = np.zeros((len(points), count), dtype=np.int64)
+    np.add.at(per_polygon.T, owner, hits.T)
+    inside = np.any(per_polygon % 2 == 1, axis=1)
+    near = np.min(_point_segment_distance(p, a, b), axis=1) <= eps
+    return inside & ~near
+
+
+def _proper_crossings(p: np.ndarray, q: np.ndarray, edges: np.ndarray, eps: float) -> np.ndarray:
+    """(N, E) whether each segment p-q crosses each edge properly (at an interior point of both,
+    by more than the tolerance)."""
+    a, b = p[:, None, :], q[:, None, :]
+    c, d = edges[None, :, 0], edges[None, :, 1]
+    ab, cd = b - a, d - c
+    scale = eps * (np.linalg.norm(ab, axis=-1) + np.linalg.norm(cd, axis=-1) + eps)
+    o1, o2 = _cross(ab, c - a), _cross(ab, d - a)
+    o3, o4 = _cross(cd, a - c), _cross(cd, b - c)
+    return (((o1 > scale) & (o2 < -scale)) | ((o1 < -scale) & (o2 > scale))) & (
+        ((o3 > scale) & (o4 < -scale)) | ((o3 < -scale) & (o4 > scale))
+    )
+
+
+def _blocked(p: np.ndarray, q: np.ndarray, edges: np.ndarray, owner: np.ndarray, count: int, eps: float) -> np.ndarray:
+    """(N,) whether each segment p-q certainly passes through a polygon's interior: it crosses an
+    edge properly, or its midpoint lies strictly inside. (Other contacts count as free.)"""
+    out = np.zeros(len(p), dtype=bool)
+    if not len(edges) or not len(p):
+        return out
+    chunk = max(1, 2_000_000 // len(edges))
+    for s in range(0, len(p), chunk):
+        proper = _proper_crossings(p[s : s + chunk], q[s : s + chunk], edges, eps).any(axis=1)
+        mid = 0.5 * (p[s : s + chunk] + q[s : s + chunk])
+        out[s : s + chunk] = proper | _points_in_polygons(mid, edges, owner, count, eps)
+    return out
+
+
+def _trace_loops(mask: np.ndarray, wrap: Sequence[bool]) -> list[dict[str, np.ndarray]]:
+    """The boundary loops of the 4-connected components of a boolean lattice ``mask``.
+
+    Each loop walks the staircase between inside and outside samples with the inside on its
+    left (outer boundaries counter-clockwise, holes clockwise). Returns per loop: ``pixel``
+    (K, 2) the unwrapped index of the inside sample of each boundary step, ``step`` (K, 2) the
+    unit step from it to its outside neighbour, ``virtual`` (K,) where that neighbour is off a
+    non-wrapped edge of the lattice, and ``winding`` (2,) the loop's net turn in samples.
+    """
+    n = np.array(mask.shape)
+    dirs = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]])
+    start_offset = np.array([[1, 0], [1, 1], [0, 1], [0, 0]])
+    inside = np.argwhere(mask)
+    pix_list, dir_list, virt_list = [], [], []
+    for k, d in enumerate(dirs):
+        nb = inside + d
+        virtual = np.zeros(len(inside), dtype=bool)
+        for ax in range(2):
+            if wrap[ax]:
+                nb[:, ax] %= n[ax]
+            else:
+                virtual |= (nb[:, ax] < 0) | (nb[:, ax] >= n[ax])
+        nb_c = np.clip(nb, 0, n - 1)
+        outside = virtual | ~mask[nb_c[:, 0], nb_c[:, 1]]
+        pix_list.append(inside[outside])
+        dir_list.append(np.full(int(outside.sum()), k))
+        virt_list.append(virtual[outside])
+    pixel = np.concatenate(pix_list)
+    kind = np.concatenate(dir_list)
+    virtual = np.concatenate(virt_list)
+    if not len(pixel):
+        return []
+    corners = n + np.where(np.asarray(wrap), 0, 1)
+    edge_dir = np.array([[0, 1], [-1, 0], [0, -1], [1, 0]])[kind]
+    start = pixel + start_offset[kind]
+    end = start + edge_dir
+    for ax in range(2):
+        if wrap[ax]:
+            start[:, ax] %= corners[ax]
+            end[:, ax] %= corners[ax]
+    start_id = start[:, 0] * corners[1] + start[:, 1]
+    end_id = end[:, 0] * corners[1] + end[:, 1]
+    order = np.argsort(start_id, kind="stable")
+    sorted_ids = start_id[order]
+    first = np.searchsorted(sorted_ids, end_id, side="left")
+    last = np.searchsorted(sorted_ids, end_id, side="right")
+    successor = order[np.minimum(first, len(order) - 1)]
+    two = (last - first) == 2
+    if two.any():  # a saddle: turn left, keeping diagonal neighbours apart
+        alt = order[np.minimum(first + 1, len(order) - 1)]
+        left = np.stack([-edge_dir[:, 1], edge_dir[:, 0]], axis=1)
+        pick_alt = np.all(edge_dir[alt] == left, axis=1)
+        successor = np.where(two & pick_alt, alt, successor)
+    visited = np.zeros(len(pixel), dtype=bool)
+    loops = []
+    for e0 in range(len(pixel)):
+        if visited[e0]:
+            continue
+        members = []
+        e = e0
+        while not visited[e]:
+            visited[e] = True
+            members.append(e)
+            e = int(successor[e])
+        idx = np.array(members)
+        steps = edge_dir[idx]
+        unwrapped = start[idx[0]] + np.concatenate([[np.zeros(2, dtype=int)], np.cumsum(steps, axis=0)[:-1]])
+        loops.append(
+            {
+                "pixel": unwrapped - start_offset[kind[idx]],
+                "step": dirs[kind[idx]],
+                "virtual": virtual[idx],
+                "winding": steps.sum(axis=0),
+            }
+        )
+    return loops
+
+
+class _Graph(NamedTuple):
+    """A visibility graph searched from the start (node 0)."""
+
+    node: np.ndarray  # (V, 2)
+    dist: np.ndarray  # (V,) shortest distance from the start
+    pred: np.ndarray  # (V,) predecessor on that path (-9999 for none)
+    to_prev: np.ndarray  # (V, 2) from a polygon vertex to its neighbours (NaN for the start)
+    to_next: np.ndarray
+    edges: np.ndarray  # (E, 2, 2) the polygons' edges
+    owner: np.ndarray  # (E,) which polygon each edge bounds
+    n_polygons: int  # how many polygons
+    chords: np.ndarray  # (E, 2, 2) for each polygon vertex, the segment between its two neighbours
+    corners: np.ndarray  # (E, 2) that vertex
+
+    def route(self, end: int) -> np.ndarray:
+        nodes = [end]
+        while nodes[-1] != 0:
+            nodes.append(int(self.pred[nodes[-1]]))
+        return self.node[nodes[::-1]]
+
+
+# -- the problem ---------------------------------------------------------------------------------
+
+
+class _Problem:
+    """The lattice, the regions and the certificates of one robot at one resolution."""
+
+    def __init__(self, robot: Any, cells: Any) -> None:
+        space = getattr(robot, "space", None)
+        if space is None or space.dim != 2:
+            raise ConfigurationError(
+                f"grid_optimal_path needs a robot with a 2-D state space; {type(robot).__name__} has "
+                f"{getattr(space, 'dim', 'no')} dimensions"
+            )
+        if not hasattr(robot, "goal") or not hasattr(robot, "hazards"):
+            raise ConfigurationError(f"{type(robot).__name__} has no goal and hazards regions in its workspace")
+        self.robot = robot
+        self.space = space
+        self.kin = _Kinematics(robot)
+        self.hazards = [_Shape(r) for r in robot.hazards]
+        self.goal = _Shape(robot.goal)
+        self.low = np.asarray(space.low, dtype=float)
+        self.high = np.asarray(space.high, dtype=float)
+        self.wrap = np.asarray(space.wrap, dtype=bool)
+        self.period = np.where(self.wrap, self.high - self.low, np.inf)
+        self.start = space.normalize(np.asarray(robot.start, dtype=float))
+
+        span = self.high - self.low
+        if isinstance(cells, Sequence) and not isinstance(cells, str):
+            if len(cells) != 2:
+                raise ConfigurationError(f"cells must be an integer or a pair of integers, got {cells!r}")
+            counts = [positive_int(c, "cells", minimum=MIN_CELLS, maximum=MAX_CELLS) for c in cells]
+        else:
+            longest = positive_int(cells, "cells", minimum=MIN_CELLS, maximum=MAX_CELLS)
+            counts = [max(MIN_CELLS, math.ceil(longest * s / span.max() - 1e-9)) for s in span]
+        self.n_int = np.array(counts)
+        self.h = span / self.n_int
+        #: samples per axis: a wrapped axis has one per cell, a bounded one also its far end
+        self.n = self.n_int + np.where(self.wrap, 0, 1)
+        axes = [self.low[k] + self.h[k] * np.arange(self.n[k]) for k in range(2)]
+        self.samples = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+        self.tips = self.kin.tip(self.samples)
+        self.r = 0.5 * float(np.hypot(*self.h))
+        #: the curvature bound over any lattice chord no longer than a cell's diagonal
+        unit_max = self.kin.l1 + 2 * self.kin.l2
+        self.delta0 = unit_max * (2 * self.r) ** 2 / 8
+        self.tol = 1e-10 * (1.0 + float(np.max(np.abs(self.tips))))
+        self.eps = 1e-9 * float(self.h.min())
+        #: depth of the inner polygons, and clearance of the outer ones (workspace units)
+        self.inner_level = -(1.01 * self.delta0 + 4 * self.tol)
+        self.outer_level = max(4 * self.delta0, 0.25 * float(self.h.min()) * self.kin.lipschitz) + 4 * self.tol
+
+    # -- lattice helpers ---------------------------------------------------------------------
+
+    def diff(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """b - a with wrapped coordinates the short way."""
+        d = b - a
+        period = np.where(self.wrap, self.period, 1.0)
+        return np.where(self.wrap, d - period * np.floor(d / period + 0.5), d)
+
+    def cell_bounds(self, centres: np.ndarray, half: np.ndarray, shape: _Shape) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of sd(f(q)) over the boxes of half-widths ``half`` around centres."""
+        p = self.kin.tip(centres)
+        jac = self.kin.jacobian(centres)
+        s = shape.sd(p)
+        g = np.einsum("...ij,...i->...j", jac, shape.grad(p))
+        remainder = 0.5 * float(self.kin.curvature(half))
+        lower = s - np.abs(g) @ half - remainder
+        upper = np.full(s.shape, -np.inf)
+        for sx in (-1.0, 1.0):
+            for sy in (-1.0, 1.0):
+                corner = p + np.einsum("...ij,j->...i", jac, np.array([sx, sy]) * half)
+                upper = np.maximum(upper, shape.sd(corner))
+        return lower - self.tol, upper + remainder + self.tol
+
+    # -- certificates --------------------------------------------------------------------------
+
+    def certify_free(self, a: np.ndarray, b: np.ndarray, max_depth: int = _MAX_DEPTH) -> np.ndarray:
+        """(N,) whether each straight segment a-b (unwrapped) certainly avoids every hazard and
+        keeps within the bounds of the non-wrapped coordinates."""
+        a, b = np.atleast_2d(a), np.atleast_2d(b)
+        ok = self.in_bounds(a) & self.in_bounds(b)
+        if not self.hazards:
+            return ok
+        d = b - a
+        length = np.linalg.norm(d, axis=1)
+        pieces = np.maximum(1, np.ceil(length / (2 * self.r)).astype(int))
+        seg = np.repeat(np.arange(len(a)), pieces)
+        offset = np.arange(len(seg)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+        t0 = offset / pieces[seg]
+        t1 = (offset + 1) / pieces[seg]
+        keep = ok[seg]
+        seg, t0, t1 = seg[keep], t0[keep], t1[keep]
+        for depth in range(max_depth + 1):
+            if not len(seg):
+                break
+            x0 = a[seg] + t0[:, None] * d[seg]
+            x1 = a[seg] + t1[:, None] * d[seg]
+            p0, p1 = self.kin.tip(x0), self.kin.tip(x1)
+            need = self.kin.curvature((t1 - t0)[:, None] * d[seg]) / 8 + self.tol
+            good = np.ones(len(seg), dtype=bool)
+            for shape in self.hazards:
+                good &= shape.chord_distance(p0, p1) > need
+            bad = ~good
+            if not bad.any():
+                break
+            if depth == max_depth:
+                ok[seg[bad]] = False
+                break
+            # a piece whose end lies inside a hazard can never pass: give up on its segment now
+            hopeless = bad & ((self.sd_min(p0) <= 0) | (self.sd_min(p1) <= 0))
+            ok[seg[hopeless]] = False
+            bad &= ok[seg]
+            mid = 0.5 * (t0 + t1)
+            seg, t0, t1 = (
+                np.concatenate([seg[bad], seg[bad]]),
+                np.concatenate([t0[bad], mid[bad]]),
+                np.concatenate([mid[bad], t1[bad]]),
+            )
+        return ok
+
+    def in_bounds(self, q: np.ndarray) -> np.ndarray:
+        """(N,) whether states (N, 2) keep within the bounds of the non-wrapped coordinates."""
+        ok = np.ones(len(q), dtype=bool)
+        for k in range(2):
+            if not self.wrap[k]:
+                slack = 1e-12 * (1 + max(abs(self.low[k]), abs(self.high[k])))
+                ok &= (q[:, k] >= self.low[k] - slack) & (q[:, k] <= self.high[k] + slack)
+        return ok
+
+    def sd_min(self, tips: np.ndarray) -> np.ndarray:
+        return np.min([h.sd(tips) for h in self.hazards], axis=0)
+
+    def certify_inside(self, a: np.ndarray, b: np.ndarray, shape: _Shape) -> np.ndarray:
+        """(N,) whether each segment a-b lies certainly inside the (open) region ``shape``."""
+        d = b - a
+        length = np.linalg.norm(d, axis=1)
+        pieces = np.maximum(1, np.ceil(length / (2 * self.r)).astype(int))
+        seg = np.repeat(np.arange(len(a)), pieces + 1)
+        offset = np.arange(len(seg)) - np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
+        x = a[seg] + (offset / pieces[seg])[:, None] * d[seg]
+        need = self.kin.curvature(d / pieces[:, None]) / 8 + self.tol
+        deep = shape.sd(self.kin.tip(x)) < -need[seg]
+        return np.logical_and.reduceat(deep, np.cumsum(pieces + 1) - (pieces + 1))
+
+    # -- polygons ------------------------------------------------------------------------------
+
+    def polygons(
+        self, shape: _Shape, values: np.ndarray, *, inner: bool, extra: np.ndarray | None = None
+    ) -> list[_Polygon]:
+        """Simple polygons traced round the sampled preimage of ``shape``.
+
+        inner: vertices at depth ``-inner_level`` inside the region and edges certified inside it
+            (for the lower bound); else vertices at clearance ``outer_level`` outside it and edges
+            certified to avoid every hazard (for the upper bound's first guess).
+        extra: lattice samples to count as inside as well (outer polygons: the cells the cell
+            certificate cannot clear).
+        """
+        level = self.inner_level if inner else self.outer_level
+        mask = values < level
+        if extra is not None:
+            mask |= extra
+        loops = _trace_loops(mask, tuple(bool(w) for w in self.wrap))
+        out = []
+        for loop in loops:
+            if np.any(loop["winding"] != 0):
+                continue  # winds round a wrapped coordinate: not a polygon (left out)
+            a = self.low + loop["pixel"] * self.h
+            b = a + loop["step"] * self.h
+            points = self._crossings(a, b, shape, level, inner, loop["virtual"])
+            fresh = np.any(points != np.roll(points, 1, axis=0), axis=1)
+            points, virtual = points[fresh], loop["virtual"][fresh]
+            if len(points) < 3 or _signed_area(points) <= 0:
+                continue  # a hole
+            certify: Callable[[np.ndarray, np.ndarray], np.ndarray] = (
+                functools.partial(self.certify_inside, shape=shape)
+                if inner
+                else functools.partial(self.certify_free, max_depth=0)
+            )
+            keep = self._simplify(points, certify, _SIMPLIFY_TOLERANCE if inner else 1.0)
+            poly, usable = points[keep], ~virtual[keep]
+            if not _is_simple(poly):
+                poly, usable = points, ~virtual
+                if not _is_simple(poly):
+                    continue
+            if inner and not np.all(self.certify_inside(poly, np.roll(poly, -1, axis=0), shape)):
+                continue  # (never seen: every edge is certified by construction) left out, to be safe
+            out.append(_Polygon(poly, usable))
+        return out
+
+    def _crossings(
+        self, a: np.ndarray, b: np.ndarray, shape: _Shape, level: float, inner: bool, virtual: np.ndarray
+    ) -> np.ndarray:
+        """Points on the lattice steps a -> b (a inside at ``level``): inner, the last point found
+        still below it; outer, the first point found at or above it (b where a is not below)."""
+        lo, hi = np.zeros(len(a)), np.ones(len(a))
+        fa = shape.sd(self.kin.tip(a)) - level
+        fb = shape.sd(self.kin.tip(b)) - level
+        search = (fa < 0) & (fb >= 0) & ~virtual
+        idx = np.flatnonzero(search)
+        for _ in range(40):
+            if not len(idx):
+                break
+            mid = 0.5 * (lo[idx] + hi[idx])
+            f = shape.sd(self.kin.tip(a[idx] + mid[:, None] * (b[idx] - a[idx]))) - level
+            below = f < 0
+            lo[idx] = np.where(below, mid, lo[idx])
+            hi[idx] = np.where(below, hi[idx], mid)
+        if inner:
+            t = np.where(search, lo, 0.0)
+        else:
+            # no sign change (a is in the mask as an undecided cell): a point of b's cell, which is
+            # certified free, short of b so that the points of different steps stay apart
+            t = np.where(search, hi, np.where(virtual, 0.0, 0.55))
+        return a + t[:, None] * (b - a)
+
+    def _simplify(
+        self, points: np.ndarray, certify: Callable[[np.ndarray, np.ndarray], np.ndarray], tolerance: float
+    ) -> np.ndarray:
+        """Indices of a subset of the closed loop's points: each dropped run is replaced by a chord
+        that ``certify`` accepts and that strays at most ``tolerance`` cells from it."""
+        k = len(points)
+        tol = tolerance * float(self.h.min())
+        closed = np.concatenate([points, points[:1]])
+        keep = [0]
+        i = 0
+        while i < k:
+            top = min(i + _SIMPLIFY_SPAN, k)
+            cand = np.arange(i + 2, top + 1)
+            if not len(cand):
+                keep.append(i + 1)
+                i += 1
+                continue
+            inner = np.arange(i + 1, top)
+            dev = _point_segment_distance(closed[inner][None, :, :], closed[i][None, None, :], closed[cand][:, None, :])
+            dev = np.where(inner[None, :] < cand[:, None], dev, 0.0)
+            ok = np.max(dev, axis=1) <= tol
+            ok &= np.cumprod(ok).astype(bool)
+            good = np.zeros(len(cand), dtype=bool)
+            if ok.any():
+                good[ok] = certify(np.broadcast_to(closed[i], (int(ok.sum()), 2)), closed[cand[ok]])
+            j = int(cand[np.flatnonzero(good)[-1]]) if good.any() else i + 1
+            keep.append(j)
+            i = j
+        keep_arr = np.array(keep[:-1]) if keep[-1] == k else np.array(keep)
+        return np.unique(keep_arr % k)
+
+    def lifted(self, polygons: list[_Polygon], centre: np.ndarray, half: float) -> list[_Polygon]:
+        """The polygons' copies, shifted by whole periods of the wrapped coordinates, that come
+        within ``half`` of ``centre`` on each wrapped axis."""
+        out = []
+        for poly in polygons:
+            lo, hi = poly.vertices.min(axis=0), poly.vertices.max(axis=0)
+            shifts = []
+            for k in range(2):
+                if not self.wrap[k]:
+                    shifts.append([0.0])
+                    continue
+                p = self.period[k]
+                first = math.floor((centre[k] - half - hi[k]) / p)
+                last = math.ceil((centre[k] + half - lo[k]) / p)
+                near = [m * p for m in range(first, last + 1)]
+                shifts.append([s for s in near if lo[k] + s <= centre[k] + half and hi[k] + s >= centre[k] - half])
+            for s0 in shifts[0]:
+                for s1 in shifts[1]:
+                    out.append(_Polygon(poly.vertices + np.array([s0, s1]), poly.usable))
+        return out
+
+    # -- the visibility graph ------------------------------------------------------------------
+
+    def visibility(self, polygons: list[_Polygon], *, usable_only: bool) -> _Graph:
+        """Shortest distances from the start over the visibility graph of the polygons' convex
+        vertices (only the usable ones within the bounds, with ``usable_only``). An edge must be
+        tangent to the polygon at each vertex it joins (a shortest path needs no other), and is
+        dropped only where ``_blocked`` is certain it crosses a polygon's interior."""
+        nodes, prev, nxt = [self.start[None]], [np.full((1, 2), np.nan)], [np.full((1, 2), np.nan)]
+        edges, owner, chords, tips = [], [], [], []
+        for number, poly in enumerate(polygons):
+            v = poly.vertices
+            before, after = np.roll(v, 1, axis=0), np.roll(v, -1, axis=0)
+            convex = _cross(v - before, after - v) > 0
+            if usable_only:
+                convex &= poly.usable & self.in_bounds(v)
+            nodes.append(v[convex])
+            prev.append((before - v)[convex])
+            nxt.append((after - v)[convex])
+            edges.append(np.stack([v, after], axis=1))
+            owner.append(np.full(len(v), number))
+            chords.append(np.stack([before, after], axis=1))
+            tips.append(v)
+        node = np.concatenate(nodes)
+        to_prev, to_next = np.concatenate(prev), np.concatenate(nxt)
+        edge = np.concatenate(edges) if edges else np.zeros((0, 2, 2))
+        own = np.concatenate(owner) if owner else np.zeros(0, dtype=int)
+        size = len(node)
+        i, j = np.triu_indices(size, k=1)
+        d = node[j] - node[i]
+        ok = self._tangent(d, to_prev[i], to_next[i]) & self._tangent(d, to_prev[j], to_next[j])
+        i, j = i[ok], j[ok]
+        free = ~_blocked(node[i], node[j], edge, own, len(polygons), self.eps)
+        i, j = i[free], j[free]
+        weight = np.maximum(np.linalg.norm(node[j] - node[i], axis=1), 1e-300)
+        graph = coo_matrix((weight, (i, j)), shape=(size, size)).tocsr()
+        dist, pred = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
+        chord = np.concatenate(chords) if chords else np.zeros((0, 2, 2))
+        tip = np.concatenate(tips) if tips else np.zeros((0, 2))
+        return _Graph(node, dist, pred, to_prev, to_next, edge, own, len(polygons), chord, tip)
+
+    def _tangent(self, d: np.ndarray, to_prev: np.ndarray, to_next: np.ndarray) -> np.ndarray:
+        """Whether the line along d through a convex vertex stays out of the polygon nearby
+        (NaN cones, the start's, always pass)."""
+        return np.isnan(to_prev[:, 0]) | ~(self._into(d, to_prev, to_next) | self._into(-d, to_prev, to_next))
+
+    def _into(self, d: np.ndarray, to_prev: np.ndarray, to_next: np.ndarray) -> np.ndarray:
+        """Whether direction d points strictly into a convex vertex's interior angle (False for NaN)."""
+        scale = self.eps * (np.linalg.norm(d, axis=-1) + 1.0)
+        return (_cross(to_next, d) > scale) & (_cross(d, to_prev) > scale)
+
+    # -- the two bounds --------------------------------------------------------------------------
+
+    def reachable(self) -> None:
+        """Refuse a goal that no path can reach: the lattice cells that a feasible path may cross
+        (those not certified inside a hazard) must connect the start to a cell that may meet the goal."""
+        centres = self.samples.reshape(-1, 2)
+        half = self.h / 2
+        blocked = np.zeros(len(centres), dtype=bool)
+        self.hazard_cells = []
+        for shape in self.hazards:
+            low, high = self.cell_bounds(centres, half, shape)
+            self.hazard_cells.append(low)
+            blocked |= high < 0
+        goal_low, goal_high = self.cell_bounds(centres, half, self.goal)
+        self.goal_cells = (goal_low, goal_high)
+        maybe_goal = goal_low <= 0
+        dims = tuple(int(x) for x in self.n)
+        free = ~blocked.reshape(dims)
+        labels, count = ndimage.label(free, structure=np.ones((3, 3), dtype=int))
+        if count:
+            pairs = []
+            for k in range(2):
+                if self.wrap[k]:
+                    edge_a = np.take(labels, 0, axis=k)
+                    edge_b = np.take(labels, -1, axis=k)
+                    for shift in (-1, 0, 1):
+                        rolled = np.roll(edge_b, shift)
+                        both = (edge_a > 0) & (rolled > 0)
+                        if not self.wrap[1 - k] and shift:  # no diagonal step round a bounded axis
+                            both[0 if shift > 0 else -1] = False
+                        pairs.append(np.stack([edge_a[both], rolled[both]], axis=1))
+            if pairs and sum(len(p) for p in pairs):
+                pr = np.concatenate(pairs)
+                graph = coo_matrix((np.ones(len(pr)), (pr[:, 0], pr[:, 1])), shape=(count + 1, count + 1))
+                _, merged = connected_components(graph, directed=False)
+                labels = np.where(labels > 0, merged[labels] + 1, 0)
+        index = np.rint((self.start - self.low) / self.h).astype(int) % np.where(self.wrap, self.n, 1 << 60)
+        index = np.clip(index, 0, self.n - 1)
+        mine = labels[index[0], index[1]]
+        if mine == 0 or not np.any(maybe_goal.reshape(dims) & (labels == mine)):
+            raise ConfigurationError(
+                f"the goal cannot be reached from the start {tuple(self.start.tolist())} without crossing "
+                f"{'a' if self.hazards else 'no'} hazard (or leaving the bounds); move the goal or the hazards"
+            )
+
+    def upper(self) -> np.ndarray:
+        """A certified feasible path (K, 2) in unwrapped coordinates, from the start into the goal."""
+        polygons = []
+        for shape, low in zip(self.hazards, self.hazard_cells, strict=True):
+            values = shape.sd(self.tips)
+            polygons += self.polygons(shape, values, inner=False, extra=(low <= 0).reshape(values.shape))
+        goal_polys = self.goal_polygons()
+        if not goal_polys:
+            raise ConfigurationError(
+                f"the goal's preimage is too thin for this lattice ({self.n_int[0]} x {self.n_int[1]} cells); "
+                "raise cells"
+            )
+        half = float(np.max(np.where(self.wrap, self.period / 2, 0.0))) + 2 * float(self.h.max())
+        path = None
+        for _ in range(3):
+            path = self._guess(polygons, goal_polys, half)
+            if path is None:
+                half = 2 * half
+                continue
+            length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+            if length <= half or not self.wrap.any():
+                break
+            half = length + 2 * float(self.h.max())
+        if path is None:
+            raise ConfigurationError(
+                "no path around the hazards could be certified at this resolution "
+                f"({self.n_int[0]} x {self.n_int[1]} cells); raise cells"
+            )
+        return self._tighten(path)
+
+    def _guess(self, polygons: list[_Polygon], goal_polys: list[_Polygon], half: float) -> np.ndarray | None:
+        lifted = [p for p in self.lifted(polygons, self.start, half)]
+        # a polygon that holds the start (it lies within the outer margin) would block it
+        holds = []
+        for poly in lifted:
+            edges = np.stack([poly.vertices, np.roll(poly.vertices, -1, axis=0)], axis=1)
+            holds.append(bool(_points_in_polygons(self.start[None], edges, np.zeros(len(edges), int), 1, 0.0)[0]))
+        lifted = [p for p, h in zip(lifted, holds, strict=True) if not h]
+        graph = self.visibility(lifted, usable_only=True)
+        node, dist = graph.node, graph.dist
+        edge, own, count = graph.edges, graph.owner, graph.n_polygons
+        # the last leg: to the nearest point of the goal's inner polygons, if visible
+        reach = np.flatnonzero(np.isfinite(dist))
+        if not len(reach):
+            return None
+        feet = self._goal_feet(node[reach], goal_polys)
+        leg_free = ~_blocked(node[reach], feet, edge, own, count, self.eps)
+        total = np.where(leg_free, dist[reach] + np.linalg.norm(feet - node[reach], axis=1), np.inf)
+        order = np.argsort(total)
+        for pick in order[:8]:
+            if not np.isfinite(total[pick]):
+                break
+            path = np.concatenate([graph.route(int(reach[pick])), feet[pick][None]])
+            if np.all(self.certify_free(path[:-1], path[1:])) and self._in_goal(path[-1:])[0]:
+                return path
+        return None
+
+    def _goal_feet(self, points: np.ndarray, goal_polys: list[_Polygon]) -> np.ndarray:
+        """(N, 2) the nearest point of the goal's inner polygons (their nearest copies) to each point."""
+        goal_edges = np.concatenate(
+            [np.stack([p.vertices, np.roll(p.vertices, -1, axis=0)], axis=1) for p in goal_polys]
+        )
+        a, b = goal_edges[:, 0], goal_edges[:, 1]
+        shift = self.diff(points[:, None, :], a[None]) - (a[None] - points[:, None, :])
+        foot_d = _point_segment_distance(points[:, None, :], a[None] + shift, b[None] + shift)
+        best = np.argmin(foot_d, axis=1)
+        rows = np.arange(len(points))
+        aa, bb = a[best] + shift[rows, best], b[best] + shift[rows, best]
+        seg = bb - aa
+        t = np.clip(_dot(points - aa, seg) / np.maximum(_dot(seg, seg), 1e-300), 0, 1)
+        return aa + t[:, None] * seg
+
+    def from_route(self, route: np.ndarray, cones: np.ndarray) -> np.ndarray | None:
+        """A certified path along the lower bound's relaxed route (its polygon vertices pushed out
+        of the hazards along their bisectors until every segment certifies), tightened; None if
+        no push up to a few cells certifies."""
+        goal_polys = self.goal_polygons()
+        unit = cones / np.maximum(np.linalg.norm(cones, axis=2, keepdims=True), 1e-300)
+        outward = -(unit[:, 0] + unit[:, 1])
+        norm = np.linalg.norm(outward, axis=1, keepdims=True)
+        outward = np.where(np.isfinite(norm) & (norm > 1e-12), outward / np.where(norm > 0, norm, 1.0), 0.0)
+        for push in (0.25, 0.5, 1.0, 2.0, 4.0):
+            body = route + push * float(self.h.min()) * outward
+            body[0] = self.start
+            end = self._goal_feet(body[-1:], goal_polys)
+            path = np.concatenate([body, end])
+            if np.all(self.certify_free(path[:-1], path[1:])) and self._in_goal(path[-1:])[0]:
+                return self._tighten(path)
+        return None
+
+    def goal_polygons(self) -> list[_Polygon]:
+        if not hasattr(self, "_goal_polys"):
+            self._goal_polys = self.polygons(self.goal, self.goal.sd(self.tips), inner=True)
+        return self._goal_polys
+
+    def _in_goal(self, q: np.ndarray) -> np.ndarray:
+        return self.goal.sd(self.kin.tip(q)) < -self.tol
+
+    def _first_entry(self, p: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """(N, 2) the first point found inside the goal on each segment p -> e (e inside)."""
+        samples = 64
+        t = np.linspace(0, 1, samples + 1)
+        x = p[:, None, :] + t[None, :, None] * (e - p)[:, None, :]
+        inside = self.goal.sd(self.kin.tip(x)) < -self.tol
+        inside[:, -1] = True
+        first = np.argmax(inside, axis=1)
+        lo = t[np.maximum(first - 1, 0)]
+        hi = t[first]
+        lo = np.where(first == 0, 0.0, lo)
+        for _ in range(32):
+            mid = 0.5 * (lo + hi)
+            m_in = self._in_goal(p + mid[:, None] * (e - p))
+            hi = np.where(m_in, mid, hi)
+            lo = np.where(m_in, lo, mid)
+        return p + hi[:, None] * (e - p)
+
+    def _tighten(self, path: np.ndarray) -> np.ndarray:
+        """Pull a certified path tight: every accepted move keeps it certified."""
+
+        def length(p: np.ndarray) -> float:
+            return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+        for round_ in range(_ROUNDS):
+            start = length(path)
+            if round_:
+                path = self._insert_midpoints(path)
+            path = self._end(path)
+            for _ in range(_SWEEPS):
+                before = length(path)
+                for parity in (1, 2):
+                    path = self._relax(path, parity)
+                path = self._merge(path)
+                if before - length(path) < 1e-9 * (1 + before):
+                    break
+            path = self._end(path)
+            if round_ and start - length(path) < 1e-9 * (1 + start):
+                break
+        return path
+
+    def _insert_midpoints(self, path: np.ndarray) -> np.ndarray:
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        split = seg > 2 * float(self.h.max())
+        out = [path[0]]
+        for k in range(len(seg)):
+            if split[k]:
+                out.append(0.5 * (path[k] + path[k + 1]))
+            out.append(path[k + 1])
+        return np.array(out)
+
+    def _merge(self, path: np.ndarray) -> np.ndarray:
+        """Drop interior vertices whose neighbours see each other (alternate ones at a time)."""
+        for parity in (1, 2):
+            if len(path) < 3:
+                return path
+            idx = np.arange(parity, len(path) - 1, 2)
+            if not len(idx):
+                continue
+            ok = self.certify_free(path[idx - 1], path[idx + 1])
+            path = np.delete(path, idx[ok], axis=0)
+        return path
+
+    def _relax(self, path: np.ndarray, parity: int) -> np.ndarray:
+        """Move alternate interior vertices, each to the shortest of its certified candidates:
+        toward its neighbours' midpoint, or along either of its segments toward that neighbour
+        (fractions 1, 1/2, ... 1/2^14 of the way)."""
+        idx = np.arange(parity, len(path) - 1, 2)
+        if not len(idx):
+            return path
+        before, here, after = path[idx - 1], path[idx], path[idx + 1]
+        lams = 0.5 ** np.arange(15)
+        targets = np.stack([0.5 * (before + after), after, before], axis=1)  # (n, 3, 2)
+        new = here[:, None, None, :] + lams[None, None, :, None] * (targets - here[:, None, :])[:, :, None, :]
+        new = new.reshape(len(idx), -1, 2)  # (n, 45, 2)
+        old_len = np.linalg.norm(here - before, axis=1) + np.linalg.norm(after - here, axis=1)
+        new_len = np.linalg.norm(new - before[:, None], axis=2) + np.linalg.norm(after[:, None] - new, axis=2)
+        better = new_len < old_len[:, None] - 1e-15
+        rows, cols = np.nonzero(better)
+        if not len(rows):
+            return path
+        kind = cols // len(lams)
+        # sliding along a segment keeps that segment's remainder, already certified
+        ok_a = np.where(kind == 2, True, False)
+        ok_b = np.where(kind == 1, True, False)
+        need_a, need_b = ~ok_a, ~ok_b
+        cand = new[rows, cols]
+        ok_a[need_a] = self.certify_free(before[rows[need_a]], cand[need_a])
+        ok_b[need_b] = self.certify_free(cand[need_b], after[rows[need_b]])
+        ok = ok_a & ok_b
+        score = np.full(better.shape, np.inf)
+        score[rows[ok], cols[ok]] = new_len[rows[ok], cols[ok]]
+        best = np.argmin(score, axis=1)
+        move = np.isfinite(score[np.arange(len(idx)), best])
+        out = path.copy()
+        out[idx[move]] = new[np.flatnonzero(move), best[move]]
+        return out
+
+    def _end(self, path: np.ndarray) -> np.ndarray:
+        """Shorten the last leg to its first entry into the goal, then slide its end along the
+        goal's boundary to the nearest point seen from the last vertex."""
+        p, e = path[-2], path[-1]
+        e = self._first_entry(p[None], e[None])[0]
+        base = e - p
+        dist0 = float(np.linalg.norm(base))
+        if dist0 <= 0:
+            return np.concatenate([path[:-1], e[None]])
+        angle0 = math.atan2(base[1], base[0])
+        best, best_len = e, dist0
+        width = 0.25
+        for _ in range(6):
+            angles = angle0 + np.linspace(-width, width, 17)
+            dirs = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+            far = p + 1.5 * dist0 * dirs
+            hit = self._ray_hits(p, far)
+            lengths = np.where(np.isfinite(hit[:, 0]), np.linalg.norm(hit - p, axis=1), np.inf)
+            order = np.argsort(lengths)
+            for k in order[:3]:
+                if lengths[k] >= best_len or not np.isfinite(lengths[k]):
+                    break
+                if self.certify_free(p[None], hit[k][None])[0] and self._in_goal(hit[k][None])[0]:
+                    best, best_len = hit[k], float(lengths[k])
+                    angle0 = float(angles[k])
+                    break
+            width /= 8
+        return np.concatenate([path[:-1], best[None]])
+
+    def _ray_hits(self, p: np.ndarray, far: np.ndarray) -> np.ndarray:
+        """(N, 2) the first point inside the goal along p -> far[i] (NaN where none is seen)."""
+        samples = 128
+        t = np.linspace(0, 1, samples + 1)
+        x = p[None, None, :] + t[None, :, None] * (far - p)[:, None, :]
+        inside = self.goal.sd(self.kin.tip(x)) < -self.tol
+        seen = inside.any(axis=1)
+        out = np.full(far.shape, np.nan)
+        rows = np.flatnonzero(seen)
+        if len(rows):
+            first = np.argmax(inside[rows], axis=1)
+            ends = x[rows, first]
+            out[rows] = self._first_entry(np.broadcast_to(p, ends.shape).copy(), ends)
+        return out
+
+    def lower(self, upper_length: float) -> tuple[float, np.ndarray, np.ndarray]:
+        """The relaxed problem's optimum: no longer than the true one (see the module docstring)."""
+        polygons = []
+        for shape in self.hazards:
+            polygons += self.polygons(shape, shape.sd(self.tips), inner=True)
+        half = upper_length + 2 * float(self.h.max())
+        lifted = self.lifted(polygons, self.start, half)
+        kept = []
+        for poly in lifted:
+            edges = np.stack([poly.vertices, np.roll(poly.vertices, -1, axis=0)], axis=1)
+            if not _points_in_polygons(self.start[None], edges, np.zeros(len(edges), int), 1, -1.0)[0]:
+                kept.append(poly)
+        graph = self.visibility(kept, usable_only=False)
+        reach = np.flatnonzero(np.isfinite(graph.dist))
+        totals = self._goal_legs(reach, graph)
+        best = int(reach[np.argmin(totals)])
+        # the route's nodes, with their polygon corners (for the upper bound's second guess)
+        nodes = [best]
+        while nodes[-1] != 0:
+            nodes.append(int(graph.pred[nodes[-1]]))
+        nodes = nodes[::-1]
+        cones = np.stack([graph.to_prev[nodes], graph.to_next[nodes]], axis=1)
+        return float(np.min(totals)), graph.node[nodes], cones
+
+    def _goal_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The lattice cells that may meet the goal's preimage, and within them a finer cover.
+
+        Returns the cells' centres (C, 2), a mask (C, R*R) of their ``_REFINE`` x ``_REFINE``
+        sub-cells that may meet it (all True for cells certified inside the goal), and the
+        sub-cells' offsets from their cell's centre (R*R, 2). Every point of the preimage lies
+        in a kept sub-cell.
+        """
+        low, high = self.goal_cells
+        centres = self.samples.reshape(-1, 2)
+        maybe = low <= 0
+        cells = centres[maybe]
+        sub = self.h / 2 / _REFINE
+        offsets = (np.arange(_REFINE) - (_REFINE - 1) / 2) * 2
+        grid = np.stack(np.meshgrid(offsets, offsets, indexing="ij"), -1).reshape(-1, 2) * sub
+        keep = np.ones((len(cells), len(grid)), dtype=bool)
+        unsure = ~(high[maybe] < 0)
+        if unsure.any():
+            fine = (cells[unsure][:, None, :] + grid[None]).reshape(-1, 2)
+            keep[unsure] = (self.cell_bounds(fine, sub, self.goal)[0] <= 0).reshape(-1, len(grid))
+        used = keep.any(axis=1)
+        return cells[used], keep[used], grid
+
+    def _goal_legs(self, nodes: np.ndarray, graph: _Graph) -> np.ndarray:
+        """(N,) lower bounds on (distance from the start) + (the last leg) for the graph's nodes.
+
+        The last leg of a shortest relaxed path leaves its last vertex tangentially (like every
+        edge of it) in a straight line that crosses no polygon, to a point of the goal's
+        preimage. So it is at least the distance to the nearest kept sub-cell (see
+        ``_goal_boxes``, with the copies a period away) whose cell is not excluded: a cell is
+        excluded when the directions to its four corners all point into the vertex's interior
+        angle (or all out of its opposite), or when the segments to its four corners all cross
+        one polygon edge properly (the cell then lies in that edge's convex shadow, and a proper
+        crossing of an edge passes through the polygon), or all cross properly the chord between
+        the two neighbours A, B of a polygon vertex w that lies strictly on the point's side of
+        AB (to reach that chord a segment crosses the chain A-w-B properly or passes through w
+        into the polygon, so the chord's convex shadow is hidden too). Nodes whose bound cannot
+        beat the best found so far are skipped (left at inf).
+        """
+        points, base = graph.node[nodes], graph.dist[nodes]
+        to_prev, to_next = graph.to_prev[nodes], graph.to_next[nodes]
+        cells, keep, grid = self._goal_boxes()
+        edges = graph.edges
+        half, sub = self.h / 2, self.h / 2 / _REFINE
+        shifts = [np.zeros(2)]
+        for k in range(2):
+            if self.wrap[k]:
+                step = np.zeros(2)
+                step[k] = self.period[k]
+                shifts = [s + m * step for s in shifts for m in (-1, 0, 1)]
+        corner_signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
+
+        def rect_distance(v: np.ndarray, centre: np.ndarray, width: np.ndarray) -> np.ndarray:
+            return np.linalg.norm(np.maximum(np.abs(centre - v) - width, 0.0), axis=-1)
+
+        lifted = []  # per point: the cells' copies (nearest and a period either way), their distances
+        floor = np.full(len(points), np.inf)
+        for n, v in enumerate(points):
+            near = v + self.diff(v, cells)
+            copies = np.concatenate([near + s for s in shifts])
+            gap = rect_distance(v, copies, half)
+            lifted.append((copies, gap))
+            floor[n] = base[n] + gap.min()
+        # the chords whose vertex bulges toward each point
+        a, b = graph.chords[:, 0], graph.chords[:, 1]
+        ab = b - a
+        scale = self.eps * (np.linalg.norm(ab, axis=1) + 1.0)
+        side_w = _cross(ab, graph.corners - a)
+        bulging = []
+        for v in points:
+            side_v = _cross(ab, v - a)
+            bulging.append(
+                np.flatnonzero(((side_w > scale) & (side_v > scale)) | ((side_w < -scale) & (side_v < -scale)))
+            )
+        out = np.full(len(points), np.inf)
+        best = np.inf
+        tile = np.tile(keep, (len(shifts), 1))
+
+        def hidden(n: int, centres: np.ndarray, width: np.ndarray) -> np.ndarray:
+            v = points[n]
+            corners = (centres[:, None, :] + corner_signs[None] * width).reshape(-1, 2)
+            out = np.zeros(len(centres), dtype=bool)
+            if not np.isnan(to_prev[n, 0]):
+                d = corners - v
+                cone = np.broadcast_to(to_prev[n], d.shape), np.broadcast_to(to_next[n], d.shape)
+                out |= np.all(self._into(d, *cone).reshape(-1, 4), axis=1)
+                out |= np.all(self._into(-d, *cone).reshape(-1, 4), axis=1)
+            if len(edges):
+                origin = np.broadcast_to(v, corners.shape)
+                for segs in (edges, graph.chords[bulging[n]]):
+                    if len(segs):
+                        crossed = _proper_crossings(origin, corners, segs, self.eps)
+                        out |= np.any(np.all(crossed.reshape(len(centres), 4, -1), axis=1), axis=1)
+            return out
+
+        for n in np.argsort(floor):
+            if floor[n] >= best:
+                break
+            v = points[n]
+            copies, gap = lifted[n]
+            order = np.argsort(gap)
+            leg = np.inf
+            for s in range(0, len(order), 128):
+                rows = order[s : s + 128]
+                rows = rows[gap[rows] < leg]
+                if not len(rows) or base[n] + gap[rows[0]] >= best:
+                    break
+                rows = rows[~hidden(n, copies[rows], half)]
+                if not len(rows):
+                    continue
+                # the visible cells' kept sub-cells, nearest first, each tested in turn
+                centres = (copies[rows][:, None, :] + grid[None])[tile[rows]]
+                d = rect_distance(v, centres, sub)
+                sub_order = np.argsort(d)
+                for t in range(0, len(sub_order), 256):
+                    pick = sub_order[t : t + 256]
+                    pick = pick[d[pick] < leg]
+                    if not len(pick):
+                        break
+                    seen = ~hidden(n, centres[pick], sub)
+                    if seen.any():
+                        leg = min(leg, float(d[pick[np.argmax(seen)]]))
+                        break
+            out[n] = base[n] + leg
+            best = min(best, out[n])
+        return out
+
+    def finish(self, path: np.ndarray) -> np.ndarray:
+        """The path in normalised coordinates, cut so that no wrapped step reaches half a period."""
+        out = [path[0]]
+        for a, b in zip(path[:-1], path[1:], strict=True):
+            span = np.abs(b - a)
+            pieces = int(np.max(np.where(self.wrap, np.ceil(span / (0.4 * np.where(self.wrap, self.period, 1.0))), 1)))
+            for k in range(1, max(pieces, 1) + 1):
+                out.append(a + (b - a) * k / max(pieces, 1))
+        return self.space.normalize(np.array(out))
+
+
+def grid_optimal_path(robot: Any, cells: int | Sequence[int] = DEFAULT_CELLS) -> OptimalPath:
+    """The shortest hazard-free path of a 2-D robot from its start to its goal, bracketed.
+
+    See the module docstring for the method and why both bounds hold.
+
+    Args:
+        robot: a Robot (or any object with ``space`` of dimension 2, ``start``, ``goal``,
+            ``hazards``, ``workspace`` and ``classify``) whose workspace map is the identity
+            (a point robot, e.g. PuddleWorld) or a planar two-link chain (the Reacher).
+        cells: lattice samples along the state space's longest axis (the others in proportion),
+            or a pair (samples per axis), each in [16, 4096]. The error bound shrinks roughly
+            as 1/cells; the time grows roughly as cells.
+
+    Returns:
+        An OptimalPath: ``path`` (K, 2) a feasible path in normalised states (every straight
+        segment certified to avoid every hazard, its end inside the goal), ``length`` its
+        length (an upper bound), ``lower_bound`` a rigorous lower bound, ``exact`` False (and
+        True, with length 0, when the start already lies in the goal).
+
+    Raises:
+        ConfigurationError: the state space is not 2-D, the workspace map or a region is not one
+            this handles, ``cells`` is not valid, the start lies inside a hazard, the goal cannot
+            be reached, or no path could be certified at this resolution (raise ``cells``).
+    """
+    problem = _Problem(robot, cells)
+    code = int(robot.classify(problem.start[None])[0])
+    if code == Terminal.HAZARD:
+        raise ConfigurationError(f"the start {tuple(problem.start.tolist())} lies inside a hazard; move it")
+    if code == Terminal.GOAL:
+        return OptimalPath(problem.start[None], 0.0, 0.0, True)
+    problem.reachable()
+    path = problem.upper()
+    length = _length(path)
+    lower, route, cones = problem.lower(length)
+    other = problem.from_route(route, cones)
+    if other is not None and _length(other) < length:
+        path, length = other, _length(other)
+    return OptimalPath(problem.finish(path), length, min(lower, length), False)
+
+
+def _length(path: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
