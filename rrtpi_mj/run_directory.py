@@ -73,7 +73,8 @@ def _versions() -> dict[str, str]:
 
 
 def optimal_length(domain: Any) -> float | None:
-    """The shortest puddle-free path's length for a point-robot domain; None for others (an arm)."""
+    """The optimal path's length (``rrtpi_mj.optimal.optimal_path``: exact for the point mass,
+    a certified upper bound for an arm); None where it cannot be computed."""
     from rrtpi_mj.errors import ConfigurationError
     from rrtpi_mj.optimal import optimal_path
 

@@ -2,7 +2,7 @@
 """The soak test (a script, not a test): many seeds of small RRTPI runs on every robot and controller.
 
     python scripts/soak.py [--seeds 100] [--samples 500] [--iterations 2] [--workers 2]
-                           [--robots puddle,reacher] [--json soak.json] [--quick]
+                           [--robots puddle,reacher] [--rewire] [--json soak.json] [--quick]
 
 For each robot in ``rrtpi_mj.domains.ROBOTS`` and each of its controllers, it runs
 ``RRTPI(robot.preset(DEFAULT_PRESET, controller=c), samples, seed=s, best=DEFAULT_BEST).run(iterations)``
@@ -55,9 +55,12 @@ class SoakJob:
     seed: int
     samples: int
     iterations: int
+    rewire: bool = False
 
 
-def jobs_for(seeds: int, samples: int, iterations: int, robots: Sequence[str] | None = None) -> list[SoakJob]:
+def jobs_for(
+    seeds: int, samples: int, iterations: int, robots: Sequence[str] | None = None, rewire: bool = False
+) -> list[SoakJob]:
     """Every (robot, controller, seed) job, robots in ``ROBOTS`` order, controllers in the robot's.
 
     Raises:
@@ -70,7 +73,7 @@ def jobs_for(seeds: int, samples: int, iterations: int, robots: Sequence[str] | 
     for name in names:
         cls = robot_class(name)
         for controller in cls.CONTROLLERS:
-            out.extend(SoakJob(name, controller, seed, samples, iterations) for seed in range(seeds))
+            out.extend(SoakJob(name, controller, seed, samples, iterations, rewire) for seed in range(seeds))
     return out
 
 
@@ -103,7 +106,9 @@ def run_one(job: SoakJob) -> dict[str, Any]:
     started = time.perf_counter()
     try:
         robot = _robot(job.robot, job.controller)
-        result = RRTPI(robot, job.samples, seed=job.seed, best=type(robot).DEFAULT_BEST).run(job.iterations)
+        result = RRTPI(
+            robot, job.samples, seed=job.seed, best=type(robot).DEFAULT_BEST, rewire=job.rewire
+        ).run(job.iterations)
         violations = result_violations(result)
         record["violations"] = violations[:VIOLATION_LINES] + (
             [f"... and {len(violations) - VIOLATION_LINES} more"] if len(violations) > VIOLATION_LINES else []
@@ -230,6 +235,7 @@ def soak(
     workers: int = 2,
     robots: Sequence[str] | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    rewire: bool = False,
 ) -> dict[str, Any]:
     """The soak's core: run every job and summarize.
 
@@ -240,12 +246,13 @@ def soak(
         workers: processes (1 runs in this process).
         robots: robot names (default every robot in ROBOTS).
         progress: called with each run's record as it finishes.
+        rewire: grow RRST* trees (``RRTPI(rewire=True)``).
 
     Returns:
         {"settings", "rows" (summarize), "crashes" and "violations" (the failing records),
         "runs" (every record, in job order), "wall_seconds", "ok" (no crash and no violation)}.
     """
-    jobs = jobs_for(seeds, samples, iterations, robots)
+    jobs = jobs_for(seeds, samples, iterations, robots, rewire)
     started = time.perf_counter()
     records = []
     for record in run_jobs(jobs, workers):
@@ -264,6 +271,7 @@ def soak(
             "samples": samples,
             "iterations": iterations,
             "workers": workers,
+            "rewire": rewire,
             "robots": sorted({j.robot for j in jobs}, key=[j.robot for j in jobs].index),
         },
         "rows": rows,
@@ -297,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=_positive, default=2, help="worker processes (default 2)")
     parser.add_argument("--robots", default=None, help="comma-separated robot names (default every registered robot)")
     parser.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the full report here")
+    parser.add_argument("--rewire", action="store_true", help="grow RRST* trees (RRTPI(rewire=True))")
     parser.add_argument("--quick", action="store_true", help="a smoke version: 3 seeds x 60 samples x 1 iteration")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
@@ -328,13 +337,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                 bar.set_postfix_str(f"FAIL {record['robot']}/{record['controller']} seed {record['seed']}")
 
     try:
-        report = soak(args.seeds, args.samples, args.iterations, workers=args.workers, robots=robots, progress=progress)
+        report = soak(
+            args.seeds,
+            args.samples,
+            args.iterations,
+            workers=args.workers,
+            robots=robots,
+            progress=progress,
+            rewire=args.rewire,
+        )
     finally:
         if bar is not None:
             bar.close()
     settings = report["settings"]
     print(
-        f"soak: {settings['seeds']} seeds x {settings['samples']} samples x {settings['iterations']} iterations, "
+        f"soak: {settings['seeds']} seeds x {settings['samples']} samples x {settings['iterations']} iterations"
+        f"{', RRST*' if settings['rewire'] else ''}, "
         f"{settings['workers']} workers, {report['wall_seconds']:.1f} s wall\n"
     )
     print(markdown(report["rows"]))

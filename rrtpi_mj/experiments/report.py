@@ -156,11 +156,12 @@ def plot_configurations(
         "\n".join([c.replace("x", " x ")] + ([m] if methods else []) + ([o or "no options"] if options else []))
         for c, m, o in groups
     ]
-    fig = Figure(figsize=(min(18, max(9, 1.2 * len(groups))), 4.6), dpi=100, layout="constrained")
+    fig = Figure(figsize=(min(20, max(9, 2.6 * len(groups))), 4.6), dpi=100, layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, field, title in ((axes[0], "tree_path_length", "tree path"), (axes[1], "rollout_length", "rollout")):
         data = [[r[field] for r in records if group(r) == g and r.get(field) is not None] for g in groups]
         ax.boxplot(data, tick_labels=labels)
+        ax.tick_params(axis="x", labelsize=8)
         ax.axhline(optimum, color="#1e7a2e", linestyle="--", label=f"optimum {optimum:.2f}")
         if paper and field == "tree_path_length":
             marked = [
