@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import shlex
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -486,7 +488,7 @@ _RESUME_OPTIONS = ("--quiet", "--video")
 
 def _resumed_args(args: argparse.Namespace, argv: Sequence[str]) -> tuple[argparse.Namespace, list[str], Any]:
     """The arguments of the run that ``--resume DIR`` continues, its argv and its checkpoint."""
-    from rrtpi_mj.checkpoint import read_checkpoint
+    from rrtpi_mj.checkpoint import CheckpointError, read_checkpoint
     from rrtpi_mj.errors import ConfigurationError
 
     run_dir = args.resume
@@ -503,8 +505,16 @@ def _resumed_args(args: argparse.Namespace, argv: Sequence[str]) -> tuple[argpar
             f"{run_dir} holds a run of {saved.info.get('robot')!r}, not {args.robot!r}: "
             f"use `rrtpi-mj run {saved.info.get('robot')} --resume {run_dir}`"
         )
-    saved_argv = [str(a) for a in saved.info["argv"]]
-    resumed = build_parser().parse_args(saved_argv)
+    raw = saved.info.get("argv")
+    saved_argv: list[str] = list(raw) if isinstance(raw, list) and all(isinstance(a, str) for a in raw) else []
+    if saved_argv[:1] != ["run"]:
+        raise CheckpointError(f"{run_dir}/checkpoint/run.json has no valid argv (command line); the file is corrupt")
+    try:
+        resumed = build_parser().parse_args(saved_argv)
+    except SystemExit:
+        raise CheckpointError(
+            f"{run_dir}/checkpoint/run.json holds a command line this version does not accept: {shlex.join(saved_argv)}"
+        ) from None
     resumed.out, resumed.force, resumed.resume = Path(run_dir), True, Path(run_dir)
     resumed.quiet = args.quiet or resumed.quiet
     resumed.video = args.video or resumed.video
@@ -516,12 +526,20 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
     with contextlib.ExitStack() as stack:
         if args.resume is not None:
-            if not Path(args.resume).is_dir():
-                from rrtpi_mj.errors import ConfigurationError
+            from rrtpi_mj.checkpoint import CHECKPOINT, CheckpointError
+            from rrtpi_mj.errors import ConfigurationError
+            from rrtpi_mj.run_directory import check_output_dir
 
+            if not Path(args.resume).is_dir():
                 raise ConfigurationError(f"--resume {args.resume}: no such run directory")
+            if not (Path(args.resume) / CHECKPOINT / "run.json").is_file():
+                raise CheckpointError(
+                    f"--resume {args.resume}: it holds no checkpoint/run.json, so it is not a run to resume"
+                )
+            # The directory the run will be written to: refused now, not after the work, if it
+            # is the current directory or one above it.
+            args.resume = check_output_dir(args.resume, force=True)
             stack.enter_context(run_lock(args.resume))
-            return _run_locked(args, argv, stack)
         return _run_locked(args, argv, stack)
 
 
@@ -538,6 +556,9 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     out = args.out or Path("runs") / f"{name}-{args.preset}-{args.controller}-seed{args.seed}"
     if saved is None:
         out = check_output_dir(out, force=args.force)
+    # --force keeps an earlier finished run here until the new one is complete.
+    replaced = out.parent / f".{out.name}.replaced"
+    moved_aside = False
     overrides: dict[str, Any] = {"controller": args.controller}
     for option in ("step", "horizon"):
         if getattr(args, option) is not None:
@@ -569,11 +590,14 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         print(f"resuming {out}: iterations 1-{len(resume.trees)} of {args.iterations} are done", flush=True)
     else:
         if out.exists() and args.force:
-            import shutil
-
-            with run_lock(out):  # refused while another process writes it
-                pass
-            shutil.rmtree(out)  # --force: the earlier run (finished or interrupted) is replaced
+            stack.enter_context(run_lock(out))  # refused while another process writes it
+            if (out / "metrics.json").is_file():
+                # The earlier finished run is kept aside until this one is written.
+                shutil.rmtree(replaced, ignore_errors=True)
+                os.replace(out, replaced)
+                moved_aside = True
+            else:  # an interrupted run: what it had finished is given up (--force)
+                shutil.rmtree(out)
         stack.enter_context(run_lock(out))
         start_checkpoint(
             out,
@@ -588,17 +612,37 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
 
     bar = _ProgressBar(args.iterations, args.samples, enabled=not args.quiet)
     started = time.perf_counter()
+    def put_back() -> bool:
+        """Before any new iteration is saved, an interrupted --force run restores the earlier one."""
+        if moved_aside and done == 0 and replaced.is_dir():
+            shutil.rmtree(out, ignore_errors=True)
+            os.replace(replaced, out)
+            return True
+        return False
+
+    def kept_aside() -> str:
+        return f" The earlier run is kept in {replaced} until this one finishes." if replaced.is_dir() else ""
+
     try:
         result = rrtpi.run(args.iterations, callback=bar, resume=resume, on_iteration=save)
     except KeyboardInterrupt:
         bar.close()
+        if put_back():
+            print(f"\nrrtpi-mj: interrupted before an iteration finished; {out} holds the earlier run", file=sys.stderr)
+            return 130
         kept = f"iterations 1-{done} are saved in {out / CHECKPOINT}" if done else "no iteration had finished"
         print(
             f"\nrrtpi-mj: interrupted in iteration {done + 1} of {args.iterations}; {kept}. "
-            f"Resume with: rrtpi-mj run {name} --resume {shlex.quote(str(out))}",
+            f"Resume with: rrtpi-mj run {name} --resume {shlex.quote(str(out))}.{kept_aside()}",
             file=sys.stderr,
         )
         return 130
+    except BaseException as exc:
+        bar.close()
+        if not put_back() and isinstance(exc, RRTPIError):
+            note = f"iterations 1-{done} are saved in {out / CHECKPOINT}" if done else "no iteration had finished"
+            print(f"rrtpi-mj: the run stopped in iteration {done + 1}: {note}.{kept_aside()}", file=sys.stderr)
+        raise
     finally:
         bar.close()
     wall = time.perf_counter() - started
@@ -617,6 +661,7 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         optimum=optimum,
         keep=(CHECKPOINT,),
     )
+    shutil.rmtree(replaced, ignore_errors=True)  # the earlier run (--force) is now replaced
 
     def ratio(length: float) -> str:
         return f" ({length / optimum:.3f} x the optimum {optimum:.2f})" if optimum else ""

@@ -13,7 +13,13 @@ The radius follows RRT*: r(n) = gamma_rrt (log n / n)^(1/d), with gamma_rrt a fa
 the bound 2 (1 + 1/d)^(1/d) (volume / zeta_d)^(1/d) (the state space's volume is an upper
 bound on the free volume, which keeps gamma_rrt above the bound), and capped at the local
 controller's step: a controller that moves at most ``step`` per extension cannot connect
-nodes further apart (RRT*'s min(gamma (log n / n)^(1/d), eta)).
+nodes further apart (RRT*'s min(gamma (log n / n)^(1/d), eta)). The step is in state units:
+a robot's ``policy_radius`` (for the mink reacher, whose ``step`` is metres of fingertip
+travel, the joint-space pd step), else its ``step``.
+
+With setpoint noise, a connection rarely ends within the default tolerance (``min_move``) of
+its node, so RRST* then rewires little; pass a larger ``connect_tolerance`` to
+``construct_rrst`` for noisy controllers.
 """
 
 from __future__ import annotations
@@ -102,7 +108,9 @@ class Rewirer:
         self.index = index
         self.factor = float(factor)
         self.tolerance = float(tolerance)
-        self.cap = float(getattr(domain, "step", math.inf))  # a domain without a step: no cap
+        # The longest move of one extension in state units: a robot's policy_radius (the mink
+        # reacher's step is metres of fingertip, its joint-space reach the pd step), else its step.
+        self.cap = float(getattr(domain, "policy_radius", getattr(domain, "step", math.inf)))
         n_total = len(states)
         self.costs = np.zeros(n_total)
         self.arrivals = states  # replaced by a copy on the first connection that does not end exactly

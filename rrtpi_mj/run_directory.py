@@ -173,6 +173,9 @@ def write_run(
     out = check_output_dir(out_dir, force=force)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(staging, 0o777 & ~mask)  # mkdtemp makes the directory private; the run gets the usual mode
     trash: Path | None = None
     moved: list[str] = []
     try:

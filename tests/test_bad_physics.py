@@ -94,3 +94,21 @@ def test_gains_that_diverge_everywhere_stall_with_a_clear_error():
 
         construct_rrst(world, world.space.sample_uniform, 5, np.random.default_rng(0), max_draws=50)
     assert Terminal.NONE == 0
+
+
+def test_a_reset_in_the_only_step_is_seen():
+    """With horizon 1 the clock cannot show MuJoCo's reset; the state at rest at qpos0 does."""
+    model = mujoco.MjModel.from_xml_string(UNSTABLE_WALL)
+    controller = PDController(model, SPACE, 6.0, np.array([0, 1]), horizon=1)
+    world = PuddleWorld(start=(40.0, 50.0), goal=Box((90, 90), (100, 100)), controller=controller)
+    out = world.extend(
+        np.array([[49.5, 50.0], [20.0, 20.0]]), np.array([[52.0, 50.0], [25.0, 20.0]]), np.random.default_rng(0)
+    )
+    np.testing.assert_array_equal(out.diverged, [True, False])
+    np.testing.assert_array_equal(out.valid, [False, True])
+
+
+def test_an_empty_batch_is_empty():
+    world = world_with(UNSTABLE_WALL)
+    out = world.extend(np.empty((0, 2)), np.empty((0, 2)), np.random.default_rng(0))
+    assert out.next_states.shape == (0, 2) and len(out.valid) == 0

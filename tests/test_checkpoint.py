@@ -168,3 +168,49 @@ def test_resume_refusals(tmp_path, capsys):
     # The saved settings must be what this version gives the same command.
     assert main(["run", "puddle", "--resume", str(out), "--quiet"]) == 2
     assert "other settings" in capsys.readouterr().err
+
+
+def test_force_keeps_the_earlier_run_until_the_new_one_is_written(tmp_path, capsys):
+    out = tmp_path / "run"
+    small = ["run", "puddle", "--controller", "kinematic", "--iterations", "1", "--quiet", "--no-figures"]
+    assert main([*small, "--samples", "200", "--out", str(out)]) == 0
+    before = (out / "metrics.json").read_text()
+    # A replacement that fails before any iteration is saved puts the earlier run back.
+    assert main([*small, "--samples", "300", "--particles", "3", "--out", str(out), "--force"]) == 2
+    assert "no iteration had finished" not in capsys.readouterr().err  # the earlier run is back instead
+    assert (out / "metrics.json").read_text() == before
+    assert not (tmp_path / ".run.replaced").exists()
+    # One that succeeds replaces it and leaves nothing aside.
+    assert main([*small, "--samples", "250", "--out", str(out), "--force"]) == 0
+    assert (out / "metrics.json").read_text() != before
+    assert not (tmp_path / ".run.replaced").exists()
+    assert len(read_checkpoint(out).trees) == 1
+
+
+def test_resume_leaves_a_directory_that_is_not_a_run_untouched(tmp_path, capsys, monkeypatch):
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert main(["run", "puddle", "--resume", str(other)]) == 2
+    assert "not a run to resume" in capsys.readouterr().err
+    assert sorted(p.name for p in other.iterdir()) == ["notes.txt"]
+    # A run.json without its command line is a clean error, not a traceback.
+    broken = tmp_path / "broken"
+    start_checkpoint(broken, {"robot": "puddle"})
+    assert main(["run", "puddle", "--resume", str(broken)]) == 2
+    assert "no valid argv" in capsys.readouterr().err
+    # Resuming into the current directory is refused before any work.
+    run = tmp_path / "run"
+    start_checkpoint(run, {"robot": "puddle", "argv": ["run", "puddle", "--samples", "50"]})
+    monkeypatch.chdir(run)
+    assert main(["run", "puddle", "--resume", "."]) == 2
+    assert "refusing to write the run into" in capsys.readouterr().err
+
+
+def test_checkpoint_files_get_the_usual_permissions(tmp_path):
+    old = os.umask(0o022)
+    try:
+        start_checkpoint(tmp_path, {"robot": "puddle"})
+    finally:
+        os.umask(old)
+    assert (tmp_path / CHECKPOINT / "run.json").stat().st_mode & 0o777 == 0o644

@@ -225,3 +225,10 @@ def test_bad_rrtpi_rewire_options():
         RRTPI(small_world("kinematic"), rewire=1)
     with pytest.raises(ConfigurationError, match="rewire_factor"):
         RRTPI(small_world("kinematic"), rewire=True, rewire_factor=0.5)
+
+
+def test_the_mink_reacher_connects_within_its_joint_space_reach():
+    """mink's step is metres of fingertip; RRST*'s radius is in joint space (the pd step)."""
+    world = Reacher.preset("easy", controller="mink")
+    _, stats = grow(world, 120, 0, rewire=True)
+    assert stats.rewire.radius == pytest.approx(world.policy_radius) and world.policy_radius > world.step

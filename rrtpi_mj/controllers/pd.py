@@ -84,6 +84,7 @@ class PDController(LocalController):
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._nstate = mujoco.mj_stateSize(model, spec)
         self._qpos_offset = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
+        self._qvel_offset = self._qpos_offset + model.nq
         data = mujoco.MjData(model)
         mujoco.mj_resetData(model, data)
         self._template = np.empty(self._nstate)
@@ -125,6 +126,8 @@ class PDController(LocalController):
         states = np.asarray(states, dtype=float)
         setpoints = np.asarray(setpoints, dtype=float)
         n = len(states)
+        if n == 0:
+            return np.empty((0, self.horizon + 1, self.space.dim))
         # A non-finite start or setpoint is a diverged motion; it is simulated at rest at 0.
         bad = ~(np.all(np.isfinite(setpoints), axis=1) & np.all(np.isfinite(states), axis=1))
         start = np.where(bad[:, None], 0.0, states)
@@ -144,6 +147,12 @@ class PDController(LocalController):
         dt = float(self.model.opt.timestep)
         clock = self._template[0] + dt * np.arange(1, self.horizon + 1)
         reset = np.any(np.abs(out[:, :, 0] - clock) > 0.25 * dt, axis=1)
+        # A reset in the last step leaves the clock right but the state exactly at rest at
+        # qpos0 (the only way to see it with horizon 1).
+        qpos0 = self.model.qpos0[self.qpos_adr]
+        qvel = out[:, -1, self._qvel_offset : self._qvel_offset + self.model.nv]
+        at_qpos0 = np.all(qpos[:, -1] == qpos0, axis=1) & np.all(qvel == 0.0, axis=1)
+        reset |= at_qpos0 & np.any(start != qpos0, axis=1)
         diverged = bad | reset | ~np.all(np.isfinite(out), axis=(1, 2))
         path = np.concatenate([states[:, None, :], qpos], axis=1)
         if diverged.any():

@@ -176,7 +176,7 @@ def plot_configurations(
 
 
 def plot_against_samples(records: Sequence[dict[str, Any]], optimum: float, path: str | Path) -> None:
-    """Against total transitions, per method: how often the tree path (solid) and the rollout
+    """Against total transitions, per method (and robot options): how often the tree path (solid) and the rollout
     (dashed) reach the goal, and the mean tree-path length over the runs whose path does.
 
     A path that stops short of the goal is short, so lengths are averaged only over the
@@ -186,9 +186,12 @@ def plot_against_samples(records: Sequence[dict[str, Any]], optimum: float, path
     fig = Figure(figsize=(9, 4.2), dpi=100, layout="constrained")
     rate_ax, length_ax = fig.subplots(1, 2)
     ok = [r for r in records if not r.get("error")]
-    for i, method in enumerate(dict.fromkeys(r["method"] for r in ok)):
-        colour = f"C{i}"
-        mine = [r for r in ok if r["method"] == method]
+    groups = list(dict.fromkeys((r["method"], options_label(r)) for r in ok))
+    several = len({o for _, o in groups}) > 1
+    for i, (name, options) in enumerate(groups):
+        colour = f"C{i % 10}"
+        mine = [r for r in ok if (r["method"], options_label(r)) == (name, options)]
+        method = f"{name} ({options or 'no options'})" if several else name
         budgets = sorted({r["transitions"] for r in mine})
         at = [[r for r in mine if r["transitions"] == b] for b in budgets]
         if mine[0]["tree_reached_goal"] is not None:
