@@ -612,6 +612,7 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
 
     bar = _ProgressBar(args.iterations, args.samples, enabled=not args.quiet)
     started = time.perf_counter()
+
     def put_back() -> bool:
         """Before any new iteration is saved, an interrupted --force run restores the earlier one."""
         if moved_aside and done == 0 and replaced.is_dir():
@@ -621,7 +622,7 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         return False
 
     def kept_aside() -> str:
-        return f" The earlier run is kept in {replaced} until this one finishes." if replaced.is_dir() else ""
+        return f"\nThe earlier run is kept in {replaced} until this one finishes." if replaced.is_dir() else ""
 
     try:
         result = rrtpi.run(args.iterations, callback=bar, resume=resume, on_iteration=save)
@@ -632,8 +633,8 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
             return 130
         kept = f"iterations 1-{done} are saved in {out / CHECKPOINT}" if done else "no iteration had finished"
         print(
-            f"\nrrtpi-mj: interrupted in iteration {done + 1} of {args.iterations}; {kept}. "
-            f"Resume with: rrtpi-mj run {name} --resume {shlex.quote(str(out))}.{kept_aside()}",
+            f"\nrrtpi-mj: interrupted in iteration {done + 1} of {args.iterations}; {kept}.\n"
+            f"Resume with: rrtpi-mj run {name} --resume {shlex.quote(str(out))}{kept_aside()}",
             file=sys.stderr,
         )
         return 130
