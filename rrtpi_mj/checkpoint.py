@@ -37,6 +37,7 @@ __all__ = [
     "CheckpointError",
     "SavedIterations",
     "atomic_write",
+    "current_umask",
     "read_checkpoint",
     "restore_result",
     "run_lock",
@@ -59,7 +60,7 @@ def atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> 
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; give it the usual mode
+        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes the file private; give it the usual mode
         with os.fdopen(fd, mode) as fh:
             write(fh)
             fh.flush()
@@ -80,7 +81,8 @@ def atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> 
         os.close(dir_fd)
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process's umask (os.umask can only be read by setting it)."""
     mask = os.umask(0)
     os.umask(mask)
     return mask

@@ -354,18 +354,7 @@ def _experiment(args: argparse.Namespace) -> int:
             raise ConfigurationError(f"--budgets must be integers separated by commas, got {args.budgets!r}") from None
         if not budgets or min(budgets) < 5:
             raise ConfigurationError(f"--budgets must be integers >= 5, got {args.budgets!r}")
-        jobs = [
-            job
-            for noise in levels
-            for job in compare_jobs(
-                args.runs,
-                controller,
-                budgets,
-                methods,
-                robot_options=(("noise_std", noise),) if noise else (),
-                batch=args.batch,
-            )
-        ]
+        jobs = compare_jobs(args.runs, controller, budgets, methods, noise_levels=levels, batch=args.batch)
         title = f"Baselines, {where}, {controller} controller{noise_title}, {args.runs} runs per point"
         out = args.out or Path(f"runs/compare-{suffix}")
         kind, paper = "samples", None

@@ -114,7 +114,6 @@ class Rewirer:
         n_total = len(states)
         self.costs = np.zeros(n_total)
         self.arrivals = states  # replaced by a copy on the first connection that does not end exactly
-        self._own_arrivals = False
         self.children: list[list[int]] = [[] for _ in range(n_total)]
         self.tried = self.made = self.better = self.rewired = 0
         self.radius = self.cap
@@ -122,12 +121,16 @@ class Rewirer:
     def stats(self) -> RewireStats:
         return RewireStats(self.tried, self.made, self.better, self.rewired, self.radius)
 
+    @property
+    def has_arrivals(self) -> bool:
+        """Whether some connection ended off its node (``arrivals`` is then its own array)."""
+        return self.arrivals is not self.states
+
     def _set_arrival(self, node: int, arrival: np.ndarray) -> None:
-        if not self._own_arrivals:
+        if not self.has_arrivals:
             if np.array_equal(arrival, self.states[node]):
                 return
             self.arrivals = self.states.copy()
-            self._own_arrivals = True
         self.arrivals[node] = arrival
 
     def _connect(self, sources: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> tuple:
@@ -149,7 +152,7 @@ class Rewirer:
             n_nodes: nodes in the tree, this one included.
             rng: the randomness of the simulated connections.
         """
-        if self._own_arrivals:
+        if self.has_arrivals:
             self.arrivals[node] = self.states[node]
         self.radius = connection_radius(n_nodes, self.space, self.factor, self.cap)
         near = self.index.query_radius(self.states[node], self.radius)

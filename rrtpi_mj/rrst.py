@@ -380,7 +380,7 @@ def _grow(
         rank[order] = np.arange(len(order))
         parents = np.where(parents[order] < 0, -1, rank[np.maximum(parents[order], 0)])
         states, rewards, terminal = states[order], rewards[order], terminal[order]
-        if rewirer.arrivals is not rewirer.states:
+        if rewirer.has_arrivals:
             arrivals = rewirer.arrivals[order]
     tree = Tree(states=states, parents=parents, rewards=rewards, terminal=terminal, arrivals=arrivals)
     stats = RRSTStats(

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.checkpoint import CHECKPOINT
+from rrtpi_mj.checkpoint import CHECKPOINT, current_umask
 from rrtpi_mj.errors import OutputDirectoryError, RunDirectoryError
 from rrtpi_mj.rrtpi import BEST_LEAF_RULES, Result
 
@@ -173,9 +173,7 @@ def write_run(
     out = check_output_dir(out_dir, force=force)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(staging, 0o777 & ~mask)  # mkdtemp makes the directory private; the run gets the usual mode
+    os.chmod(staging, 0o777 & ~current_umask())  # mkdtemp makes the directory private; the run gets the usual mode
     trash: Path | None = None
     moved: list[str] = []
     try:

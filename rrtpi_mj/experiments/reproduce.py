@@ -46,7 +46,7 @@ def reproduce_jobs(
     level (the controller's ``noise_std``; 0 is none) and method with seeds 0 .. runs - 1."""
     jobs = []
     for noise in noise_levels:
-        options = tuple(robot_options) + ((("noise_std", float(noise)),) if noise else ())
+        options = _with_noise(robot_options, noise)
         for method in methods:
             for it, n in configs:
                 for seed in range(runs):
@@ -70,17 +70,38 @@ def compare_jobs(
     budgets: Sequence[int] = (3000, 7500, 15000),
     methods: Sequence[str] = METHODS,
     iterations: int = 5,
+    *,
+    noise_levels: Sequence[float] = (0.0,),
+    robot_options: Sequence[tuple[str, Any]] = (),
     **job: Any,
 ) -> list[Job]:
-    """Every method at every budget of total transitions, seeds 0 .. runs - 1. Tree methods
-    split a budget into ``iterations`` trees; the FPE baselines take it in one set."""
+    """Every method at every budget of total transitions and noise level (the controller's
+    ``noise_std``; 0 is none), seeds 0 .. runs - 1. Tree methods split a budget into
+    ``iterations`` trees; the FPE baselines take it in one set."""
     jobs = []
-    for method in methods:
-        for budget in budgets:
-            it = iterations if method in TREE_METHODS else 1
-            for seed in range(runs):
-                jobs.append(Job(method, controller=controller, iterations=it, samples=budget // it, seed=seed, **job))
+    for noise in noise_levels:
+        options = _with_noise(robot_options, noise)
+        for method in methods:
+            for budget in budgets:
+                it = iterations if method in TREE_METHODS else 1
+                for seed in range(runs):
+                    jobs.append(
+                        Job(
+                            method,
+                            controller=controller,
+                            iterations=it,
+                            samples=budget // it,
+                            seed=seed,
+                            robot_options=options,
+                            **job,
+                        )
+                    )
     return jobs
+
+
+def _with_noise(robot_options: Sequence[tuple[str, Any]], noise: float) -> tuple[tuple[str, Any], ...]:
+    """The robot options plus ``noise_std`` (none for a noise level of 0)."""
+    return tuple(robot_options) + ((("noise_std", float(noise)),) if noise else ())
 
 
 def run_experiment(
