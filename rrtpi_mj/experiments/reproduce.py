@@ -44,24 +44,13 @@ def reproduce_jobs(
 ) -> list[Job]:
     """RRTPI (and ``methods``) on a preset (default the paper's): each configuration, noise
     level (the controller's ``noise_std``; 0 is none) and method with seeds 0 .. runs - 1."""
-    jobs = []
-    for noise in noise_levels:
-        options = _with_noise(robot_options, noise)
-        for method in methods:
-            for it, n in configs:
-                for seed in range(runs):
-                    jobs.append(
-                        Job(
-                            method,
-                            controller=controller,
-                            iterations=it,
-                            samples=n,
-                            seed=seed,
-                            robot_options=options,
-                            **job,
-                        )
-                    )
-    return jobs
+    return [
+        Job(method, controller=controller, iterations=it, samples=n, seed=seed, robot_options=options, **job)
+        for options in _noise_options(robot_options, noise_levels)
+        for method in methods
+        for it, n in configs
+        for seed in range(runs)
+    ]
 
 
 def compare_jobs(
@@ -78,30 +67,21 @@ def compare_jobs(
     """Every method at every budget of total transitions and noise level (the controller's
     ``noise_std``; 0 is none), seeds 0 .. runs - 1. Tree methods split a budget into
     ``iterations`` trees; the FPE baselines take it in one set."""
-    jobs = []
-    for noise in noise_levels:
-        options = _with_noise(robot_options, noise)
-        for method in methods:
-            for budget in budgets:
-                it = iterations if method in TREE_METHODS else 1
-                for seed in range(runs):
-                    jobs.append(
-                        Job(
-                            method,
-                            controller=controller,
-                            iterations=it,
-                            samples=budget // it,
-                            seed=seed,
-                            robot_options=options,
-                            **job,
-                        )
-                    )
-    return jobs
+    return [
+        Job(method, controller=controller, iterations=it, samples=budget // it, seed=seed, robot_options=options, **job)
+        for options in _noise_options(robot_options, noise_levels)
+        for method in methods
+        for it in [iterations if method in TREE_METHODS else 1]
+        for budget in budgets
+        for seed in range(runs)
+    ]
 
 
-def _with_noise(robot_options: Sequence[tuple[str, Any]], noise: float) -> tuple[tuple[str, Any], ...]:
-    """The robot options plus ``noise_std`` (none for a noise level of 0)."""
-    return tuple(robot_options) + ((("noise_std", float(noise)),) if noise else ())
+def _noise_options(
+    robot_options: Sequence[tuple[str, Any]], noise_levels: Sequence[float]
+) -> list[tuple[tuple[str, Any], ...]]:
+    """The robot options at each noise level, plus ``noise_std`` (none for a level of 0)."""
+    return [tuple(robot_options) + ((("noise_std", float(noise)),) if noise else ()) for noise in noise_levels]
 
 
 def run_experiment(
