@@ -17,10 +17,8 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
-import tempfile
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from rrtpi_mj.errors import RunDirectoryError
+from rrtpi_mj.manifest import MANIFEST, atomic_write, current_umask, record
 from rrtpi_mj.rewire import RewireStats
 from rrtpi_mj.rrst import RRSTStats, Tree
 from rrtpi_mj.rrtpi import RRTPI, IterationRecord, Result
@@ -53,39 +52,6 @@ _TREE = ("states", "parents", "rewards", "terminal", "values")
 
 class CheckpointError(RunDirectoryError):
     """A checkpoint that is missing, corrupt, or does not reproduce its run."""
-
-
-def atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> None:
-    """Write ``path`` through ``write(file)`` into a temporary file beside it, fsync, rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes the file private; give it the usual mode
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    try:  # make the rename itself durable
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
-
-
-def current_umask() -> int:
-    """The process's umask (os.umask can only be read by setting it)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 @contextlib.contextmanager
@@ -123,10 +89,12 @@ def _json(value: Any) -> Any:
 
 
 def start_checkpoint(run_dir: str | Path, info: dict[str, Any]) -> Path:
-    """Write ``run_dir/checkpoint/run.json`` (``info``: JSON-able, how the run was started)."""
+    """Write ``run_dir/checkpoint/run.json`` (``info``: JSON-able, how the run was started) and
+    list the checkpoint in the run directory's manifest (``rrtpi_mj.manifest``)."""
     folder = Path(run_dir) / CHECKPOINT
     text = json.dumps({"format": FORMAT, **info}, indent=1, default=_json) + "\n"
     atomic_write(folder / "run.json", lambda fh: fh.write(text), "w")
+    record(run_dir, [CHECKPOINT], "run", replace=not (Path(run_dir) / MANIFEST).exists())
     return folder
 
 

@@ -1,9 +1,11 @@
-"""The ``rrtpi-mj`` command line: ``run ROBOT [...]`` for every registered robot, ``render RUN_DIR``."""
+"""The ``rrtpi-mj`` command line: ``run ROBOT [...]`` for every registered robot, ``render``, ``figures``,
+``reproduce`` and ``compare``."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
 import os
 import shlex
 import shutil
@@ -156,7 +158,7 @@ def _add_robot_parser(robots: Any, name: str) -> None:
         name,
         help=cls.summary,
         description=f"RRTPI on {cls.summary}. Writes metrics.json, best_path.csv, tree.npz and PNG "
-        "figures into the output directory.",
+        "figures into the output directory. Controllers: " + ", ".join(cls.CONTROLLERS) + ".",
     )
     world = parser.add_argument_group("robot")
     world.add_argument(
@@ -185,6 +187,14 @@ def _add_robot_parser(robots: Any, name: str) -> None:
     world.add_argument(
         "--horizon", type=_positive_int, default=None, help="physics steps per extension (default: the robot's)"
     )
+    world.add_argument(
+        "--layout",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a JSON or TOML file with any of start, bounds, goal and hazards (regions as in metrics.json's "
+        "config), replacing the preset's; see examples/",
+    )
     _add_algorithm_options(parser, cls.DEFAULT_BEST)
 
 
@@ -192,10 +202,13 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``rrtpi-mj``."""
     from rrtpi_mj.domains import ROBOTS
 
+    from rrtpi_mj import __version__
+
     parser = argparse.ArgumentParser(
         prog="rrtpi-mj",
         description="RRTPI: policy iteration with samples from Rapidly-exploring Random Trees, on MuJoCo robots.",
     )
+    parser.add_argument("--version", action="version", version=f"rrtpi-mj {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     run = commands.add_parser(
         "run",
@@ -225,7 +238,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Figure 1 (an RRT), Figure 2 (the first RRST and its V), Figure 3 (best paths after "
         "1 x 15000 and 5 x 3000 samples) and the reacher's V and workspace, each computed from the seed.",
     )
-    figures.add_argument("--out", type=Path, default=Path("docs/figures"), help="directory (default docs/figures)")
+    figures.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/figures"),
+        help="directory (default runs/figures; --out docs/figures refreshes the README's figures)",
+    )
     figures.add_argument("--seed", type=_non_negative_int, default=0, help="seed of every run (default 0)")
     figures.add_argument(
         "--controller",
@@ -246,8 +264,6 @@ def build_parser() -> argparse.ArgumentParser:
         "results.jsonl (resumable), summary.md, summary.csv and plot.png.",
     )
     reproduce.add_argument("--runs", type=_positive_int, default=15, help="seeds per configuration (default 15)")
-    reproduce.add_argument("--robot", choices=sorted(ROBOTS), default="puddle", help="the robot (default puddle)")
-    reproduce.add_argument("--preset", default=None, help="the robot's preset (default paper for the puddle world)")
     reproduce.add_argument(
         "--total", type=_positive_int, default=15000, help="transitions N: 1 x N against 5 x N/5 (default 15000)"
     )
@@ -270,14 +286,19 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument(
         "--methods", default=",".join(METHODS), help=f"comma-separated, from {', '.join(METHODS)} (default all)"
     )
+    controllers = list(dict.fromkeys(c for name in ROBOTS for c in robot_class(name).CONTROLLERS))
+    each = "; ".join(f"{name}: {', '.join(robot_class(name).CONTROLLERS)}" for name in ROBOTS)
     for sub, default_out in ((reproduce, "runs/reproduce"), (compare, "runs/compare")):
-        controllers = sorted({c for name in ROBOTS for c in robot_class(name).CONTROLLERS})
+        sub.add_argument("--robot", choices=list(ROBOTS), default="puddle", help="the robot (default puddle)")
+        sub.add_argument(
+            "--preset", default=None, help="the robot's preset (default the robot's: paper for the puddle world)"
+        )
         sub.add_argument(
             "--controller",
             choices=controllers,
             default=None,
-            help="puddle: kinematic, the faithful reproduction (default), or pd, the same in MuJoCo physics; "
-            "reacher: pd (default) or mink",
+            help=f"the robot's local controller ({each}); default kinematic for the puddle world (the paper's, "
+            "pd is the same in MuJoCo physics), else the robot's first",
         )
         sub.add_argument(
             "--noise-std",
@@ -303,20 +324,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from rrtpi_mj.domains import robot_class
+    from rrtpi_mj.domains import ROBOTS, robot_class
     from rrtpi_mj.errors import ConfigurationError
     from rrtpi_mj.experiments.methods import METHODS, TREE_METHODS
     from rrtpi_mj.experiments.reproduce import PAPER, compare_jobs, configs_for, reproduce_jobs, run_experiment
 
-    robot = getattr(args, "robot", "puddle")
+    robot = args.robot
     cls = robot_class(robot)
-    preset = getattr(args, "preset", None) or cls.DEFAULT_PRESET
+    preset = args.preset or cls.DEFAULT_PRESET
+    if args.controller is not None and args.controller not in cls.CONTROLLERS:
+        others = [name for name in ROBOTS if args.controller in robot_class(name).CONTROLLERS]
+        raise ConfigurationError(
+            f"--controller {args.controller} is not a controller of the {robot} robot; its controllers are "
+            f"{', '.join(cls.CONTROLLERS)}" + (f" (--robot {others[0]} has {args.controller})" if others else "")
+        )
     controller = args.controller or ("kinematic" if robot == "puddle" else cls.CONTROLLERS[0])
     levels = args.noise_std
     for noise in levels:  # bad options fail here, once
         cls.preset(preset, controller=controller, **({"noise_std": noise} if noise else {}))
     noise_part = "-noise" + "_".join(f"{x:g}" for x in levels) if levels != (0.0,) else ""
-    suffix = ("" if robot == "puddle" else f"{robot}-{preset}-") + controller + noise_part
+    suffix = ("" if (robot, preset) == ("puddle", "paper") else f"{robot}-{preset}-") + controller + noise_part
     suffix += f"-batch{args.batch}" if args.batch != 1 else ""
     where = "paper preset" if (robot, preset) == ("puddle", "paper") else f"{robot} {preset} preset"
     noise_title = f", setpoint noise {', '.join(f'{x:g}' for x in levels)}" if levels != (0.0,) else ""
@@ -354,7 +381,9 @@ def _experiment(args: argparse.Namespace) -> int:
             raise ConfigurationError(f"--budgets must be integers separated by commas, got {args.budgets!r}") from None
         if not budgets or min(budgets) < 5:
             raise ConfigurationError(f"--budgets must be integers >= 5, got {args.budgets!r}")
-        jobs = compare_jobs(args.runs, controller, budgets, methods, noise_levels=levels, batch=args.batch)
+        jobs = compare_jobs(
+            args.runs, controller, budgets, methods, noise_levels=levels, robot=robot, preset=preset, batch=args.batch
+        )
         title = f"Baselines, {where}, {controller} controller{noise_title}, {args.runs} runs per point"
         out = args.out or Path(f"runs/compare-{suffix}")
         kind, paper = "samples", None
@@ -411,12 +440,20 @@ def _render(
 ) -> int:
     import numpy as np
 
+    from rrtpi_mj.errors import OutputDirectoryError
+    from rrtpi_mj.manifest import read_manifest, record
     from rrtpi_mj.run_directory import load_run
     from rrtpi_mj.viz.video import parse_size, render_video
 
     width_height = parse_size(size)
     saved = load_run(run_dir)
-    out = out if out is not None else saved.directory / "video.mp4"
+    if out is None:
+        out = saved.directory / "video.mp4"
+        if out.exists() and out.name not in read_manifest(saved.directory):
+            raise OutputDirectoryError(
+                f"{out} exists and was not written by rrtpi-mj (it is not in the run's manifest.json); "
+                "move it away or pass --out FILE.mp4"
+            )
     seed = int(saved.metrics.get("config", {}).get("seed", 0))
     stats = render_video(
         saved.domain,
@@ -432,6 +469,11 @@ def _render(
         rng=np.random.default_rng(seed),
         strip=strip,
     )
+    # A video (or strip) inside the run directory is the run's: listed in its manifest, so that
+    # --force replaces it with the run, and a resume of the finished run leaves it alone.
+    inside = [p.name for p in (out, strip) if p is not None and p.resolve().parent == saved.directory.resolve()]
+    if inside:
+        record(saved.directory, inside, "render")
     ended = {0: "ends in no terminal region", 1: "ends in the goal", 2: "ends in a hazard"}[stats.terminal]
     print(
         f"wrote {stats.path}: {stats.frames} frames, {stats.width}x{stats.height} at {stats.fps} fps, "
@@ -510,6 +552,18 @@ def _resumed_args(args: argparse.Namespace, argv: Sequence[str]) -> tuple[argpar
     return resumed, saved_argv, saved
 
 
+def _finished_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    """``--resume`` of a finished run: checked like any resume, then left exactly as it is."""
+    resumed, _, saved = _resumed_args(args, argv)
+    print(
+        f"{args.resume} holds a finished run ({len(saved.trees)} of {resumed.iterations} iterations, metrics.json "
+        "written): there is nothing to resume, and nothing was changed."
+    )
+    if args.video:
+        print(f"To render its video: rrtpi-mj render {shlex.quote(str(args.resume))}")
+    return 0
+
+
 def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from rrtpi_mj.checkpoint import run_lock
 
@@ -525,6 +579,8 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
                 raise CheckpointError(
                     f"--resume {args.resume}: it holds no checkpoint/run.json, so it is not a run to resume"
                 )
+            if (Path(args.resume) / "metrics.json").is_file():
+                return _finished_run(args, argv)
             # The directory the run will be written to: refused now, not after the work, if it
             # is the current directory or one above it.
             args.resume = check_output_dir(args.resume, force=True)
@@ -532,9 +588,82 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
         return _run_locked(args, argv, stack)
 
 
+def _layout(args: argparse.Namespace, saved: Any) -> dict[str, Any] | None:
+    """The run's layout: read from --layout FILE, or for a resumed run the copy in its checkpoint."""
+    if saved is not None:
+        return saved.info.get("layout")
+    if args.layout is None:
+        return None
+    from rrtpi_mj.layout import read_layout
+
+    return read_layout(args.layout)
+
+
+def _world(args: argparse.Namespace, layout: dict[str, Any] | None) -> Any:
+    """The robot of ``rrtpi-mj run ROBOT``: its preset with the options (and the layout) given."""
+    from rrtpi_mj.domains import robot_class
+
+    cls = robot_class(args.robot)
+    overrides: dict[str, Any] = {"controller": args.controller}
+    for option in ("step", "horizon"):
+        if getattr(args, option) is not None:
+            overrides[option] = getattr(args, option)
+    if args.noise_std:
+        overrides["noise_std"] = args.noise_std
+    world = cls.preset(args.preset, **overrides)  # the options' own errors, before the layout's
+    if layout is None:
+        return world
+    from rrtpi_mj.layout import robot_from_layout
+
+    return robot_from_layout(cls, layout, preset=args.preset, where=str(args.layout), **overrides)
+
+
+def _sig(x: float) -> str:
+    """A number to 4 significant digits."""
+    return f"{x:.4g}"
+
+
+def _report(args: argparse.Namespace, world: Any, result: Any, rollout: Any, optimum: float | None, wall: float) -> None:
+    """What a person reads after a run: the iterations, the best path and the policy, with units."""
+    unit = getattr(world, "state_unit", "")
+    joint = " in joint space" if getattr(world, "workspace_names", ()) else ""
+
+    def length(x: float) -> str:
+        ratio = f" ({x / optimum:.3f} x the optimum {_sig(optimum)} {unit})" if optimum else ""
+        return f"{_sig(x)} {unit}{joint}{ratio}"
+
+    where = args.preset if args.layout is None else f"layout {args.layout}"
+    print(
+        f"{args.robot}/{where}, {args.controller} controller, {args.iterations} x {args.samples} samples, "
+        f"seed {args.seed}"
+    )
+    head = f"path ({unit})"
+    w = len(head)
+    print(f"{'iter':>4} {'nodes':>7} {'goal nodes':>10} {'FPE its':>7} {'FPE stop':>9} {'seconds':>8} {head:>{w}}  goal")
+    for h in result.history:
+        print(
+            f"{h.iteration:>4} {h.tree_size:>7} {h.goal_nodes:>10} {h.fpe_iterations:>7} {h.fpe_stopped:>9} "
+            f"{h.seconds:>8.2f} {_sig(h.best_path_length):>{w}}  {'yes' if h.reached_goal else 'no'}"
+        )
+    print(
+        f"best tree path ({args.best}): length {length(result.path_length())}, "
+        f"{'reaches' if result.reached_goal else 'does not reach'} the goal; {wall:.1f} s"
+    )
+    if joint:
+        import numpy as np
+
+        tip = world.workspace(result.best_path())
+        tip_length = float(np.linalg.norm(np.diff(tip, axis=0), axis=1).sum())
+        print(f"  its fingertip moves {_sig(tip_length)} {getattr(world, 'workspace_unit', '')} (straight between nodes)")
+    print(
+        f"closed-loop policy on V: length {length(rollout.length)}, "
+        f"{'reaches' if rollout.reached_goal else 'does not reach'} the goal ({rollout.stopped}, {rollout.steps} steps)"
+    )
+
+
 def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib.ExitStack) -> int:
     from rrtpi_mj.checkpoint import CHECKPOINT, restore_result, run_lock, save_iteration, start_checkpoint
-    from rrtpi_mj.domains import robot_class
+    from rrtpi_mj.manifest import remove_entries, remove_entry, unrecorded
     from rrtpi_mj.rrtpi import RRTPI
     from rrtpi_mj.run_directory import check_output_dir, optimal_length, write_run
 
@@ -542,19 +671,15 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     if args.resume is not None:
         args, argv, saved = _resumed_args(args, argv)
     name = args.robot
-    out = args.out or Path("runs") / f"{name}-{args.preset}-{args.controller}-seed{args.seed}"
+    layout = _layout(args, saved)
+    label = args.preset if args.layout is None else Path(args.layout).stem
+    out = args.out or Path("runs") / f"{name}-{label}-{args.controller}-seed{args.seed}"
     if saved is None:
         out = check_output_dir(out, force=args.force)
-    # --force keeps an earlier finished run here until the new one is complete.
+    # --force keeps the files of an earlier finished run here until the new one is complete.
     replaced = out.parent / f".{out.name}.replaced"
     moved_aside = False
-    overrides: dict[str, Any] = {"controller": args.controller}
-    for option in ("step", "horizon"):
-        if getattr(args, option) is not None:
-            overrides[option] = getattr(args, option)
-    if args.noise_std:
-        overrides["noise_std"] = args.noise_std
-    world = robot_class(name).preset(args.preset, **overrides)
+    world = _world(args, layout)
     rrtpi = RRTPI(
         world,
         samples=args.samples,
@@ -580,18 +705,17 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     else:
         if out.exists() and args.force:
             stack.enter_context(run_lock(out))  # refused while another process writes it
+            # Only what the earlier run wrote (its manifest) goes; the user's files stay.
             if (out / "metrics.json").is_file():
-                # The earlier finished run is kept aside until this one is written.
+                # The earlier finished run's files are kept aside until this one is written.
                 shutil.rmtree(replaced, ignore_errors=True)
-                os.replace(out, replaced)
+                remove_entries(out, into=replaced)
                 moved_aside = True
             else:  # an interrupted run: what it had finished is given up (--force)
-                shutil.rmtree(out)
+                remove_entries(out)
         stack.enter_context(run_lock(out))
-        start_checkpoint(
-            out,
-            {"robot": name, "argv": list(argv), "config": {**rrtpi.config(), "iterations": args.iterations}},
-        )
+        info = {"robot": name, "argv": list(argv), "config": {**rrtpi.config(), "iterations": args.iterations}}
+        start_checkpoint(out, {**info, **({"layout": layout} if layout is not None else {})})
     done = 0 if resume is None else len(resume.trees)
 
     def save(result: Any) -> None:
@@ -605,13 +729,17 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     def put_back() -> bool:
         """Before any new iteration is saved, an interrupted --force run restores the earlier one."""
         if moved_aside and done == 0 and replaced.is_dir():
-            shutil.rmtree(out, ignore_errors=True)
-            os.replace(replaced, out)
+            remove_entries(out)  # what the new run wrote
+            for entry in replaced.iterdir():
+                if (out / entry.name).exists():
+                    remove_entry(out / entry.name)  # e.g. the new run's lock folder
+                os.replace(entry, out / entry.name)
+            replaced.rmdir()
             return True
         return False
 
     def kept_aside() -> str:
-        return f"\nThe earlier run is kept in {replaced} until this one finishes." if replaced.is_dir() else ""
+        return f"\nThe earlier run's files are kept in {replaced} until this one finishes." if replaced.is_dir() else ""
 
     try:
         result = rrtpi.run(args.iterations, callback=bar, resume=resume, on_iteration=save)
@@ -638,6 +766,8 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     wall = time.perf_counter() - started
     rollout = result.rollout(seed=args.seed)
     extra = {"robot": name, "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
+    if args.layout is not None:
+        extra["layout"] = str(args.layout)
     optimum = optimal_length(world)
     if saved is not None:
         extra["resumed_after_iteration"] = len(saved.trees)
@@ -652,41 +782,55 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         keep=(CHECKPOINT,),
     )
     shutil.rmtree(replaced, ignore_errors=True)  # the earlier run (--force) is now replaced
-
-    def ratio(length: float) -> str:
-        return f" ({length / optimum:.3f} x the optimum {optimum:.2f})" if optimum else ""
-
-    print(
-        f"{name}/{args.preset}, {args.controller} controller, {args.iterations} x {args.samples} samples, "
-        f"seed {args.seed}"
-    )
-    print(
-        f"{'iter':>4} {'nodes':>7} {'goal nodes':>10} {'FPE its':>7} {'FPE stop':>9} {'seconds':>8} {'path':>8}  goal"
-    )
-    for h in result.history:
-        print(
-            f"{h.iteration:>4} {h.tree_size:>7} {h.goal_nodes:>10} {h.fpe_iterations:>7} {h.fpe_stopped:>9} "
-            f"{h.seconds:>8.2f} {h.best_path_length:>8.2f}  {'yes' if h.reached_goal else 'no'}"
-        )
-    print(
-        f"best tree path ({args.best}): length {result.path_length():.2f}{ratio(result.path_length())}, "
-        f"{'reaches' if result.reached_goal else 'does not reach'} the goal; {wall:.1f} s"
-    )
-    print(
-        f"closed-loop policy on V: length {rollout.length:.2f}{ratio(rollout.length)}, "
-        f"{'reaches' if rollout.reached_goal else 'does not reach'} the goal ({rollout.stopped}, {rollout.steps} steps)"
-    )
-    print(f"wrote {out}/")
+    _report(args, world, result, rollout, optimum, wall)
+    others = unrecorded(out)
+    print(f"wrote {out}/" + (f" (left alone there, not written by rrtpi-mj: {', '.join(others)})" if others else ""))
     if args.video:
         return _render(out, None, 30, "640x480", None, args.quiet)
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``rrtpi-mj``; returns the exit status."""
+def _chosen_parser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The innermost (sub)command parser that ``args`` went through, e.g. that of ``run puddle``."""
+    current = parser
+    while True:
+        subs = [a for a in current._actions if isinstance(a, argparse._SubParsersAction)]
+        chosen = getattr(args, subs[0].dest, None) if subs else None
+        if not subs or chosen not in subs[0].choices:
+            return current
+        current = subs[0].choices[chosen]
+
+
+def _unrecognized(parser: argparse.ArgumentParser, extras: Sequence[str]) -> str:
+    """argparse's message for unknown arguments, with the closest valid option of ``parser``."""
+    options = [o for action in parser._actions for o in action.option_strings if o.startswith("--")]
+    hints = []
+    for extra in extras:
+        if extra.startswith("-"):
+            close = difflib.get_close_matches(extra.split("=")[0], options, n=1, cutoff=0.6)
+            if close:
+                hints.append(f"{extra.split('=')[0]}: did you mean {close[0]}?")
+    return f"unrecognized arguments: {' '.join(extras)}" + ("; " + "; ".join(hints) if hints else "")
+
+
+def main(argv: Sequence[str] | None = None, *, prog: str | None = None) -> int:
+    """Entry point of ``rrtpi-mj``; returns the exit status.
+
+    Args:
+        argv: the arguments (default ``sys.argv[1:]``).
+        prog: the name a script calls itself in the usage of the (sub)command it runs, e.g.
+            ``scripts/run_reacher.py`` for ``run reacher``.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    if prog is not None:
+        path = argparse.Namespace(command=argv[0] if argv else None, robot=argv[1] if len(argv) > 1 else None)
+        _chosen_parser(parser, path).prog = prog
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        # The subcommand's own usage and the closest option, not the top-level usage.
+        chosen = _chosen_parser(parser, args)
+        chosen.error(_unrecognized(chosen, extras))
     try:
         if args.command == "run":
             return _run_robot(args, argv)

@@ -110,6 +110,16 @@ def _disc_interval(p0: np.ndarray, d: np.ndarray, center: np.ndarray, radius: fl
     return t0, t1
 
 
+def _num(x: float) -> str:
+    """A float as short as it reads back exactly (50.0 -> "50", 0.1 -> "0.1")."""
+    short = f"{x:g}"
+    return short if float(short) == x else repr(float(x))
+
+
+def _pair(p: tuple[float, float]) -> str:
+    return f"({_num(p[0])}, {_num(p[1])})"
+
+
 class Region(abc.ABC):
     """An open convex planar region."""
 
@@ -208,6 +218,9 @@ class Box(Region):
     def to_dict(self) -> dict[str, Any]:
         return {"type": "box", "lo": list(self.lo), "hi": list(self.hi)}
 
+    def __repr__(self) -> str:
+        return f"Box({_pair(self.lo)}, {_pair(self.hi)})"
+
 
 @dataclass(frozen=True)
 class Disc(Region):
@@ -245,6 +258,9 @@ class Disc(Region):
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "disc", "center": list(self.center), "radius": self.radius}
+
+    def __repr__(self) -> str:
+        return f"Disc({_pair(self.center)}, {_num(self.radius)})"
 
 
 @dataclass(frozen=True)
@@ -326,6 +342,9 @@ class Capsule(Region):
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "capsule", "a": list(self.a), "b": list(self.b), "radius": self.radius}
+
+    def __repr__(self) -> str:
+        return f"Capsule({_pair(self.a)}, {_pair(self.b)}, {_num(self.radius)})"
 
 
 def region_from_dict(data: Mapping[str, Any]) -> Region:

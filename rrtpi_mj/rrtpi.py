@@ -134,6 +134,21 @@ class Result:
     rule: str = "value"
     config: dict[str, Any] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        """A few lines a person reads: domain, iterations, tree sizes, the best path (never arrays)."""
+        lines = [f"Result of {len(self.trees)} RRTPI iteration(s) on {self.domain!r}"]
+        if self.trees:
+            sizes = [len(tree) for tree in self.trees]
+            shown = ", ".join(map(str, sizes)) if len(sizes) <= 8 else f"{sizes[0]}, ..., {sizes[-1]}"
+            unit = getattr(self.domain, "state_unit", "")
+            reach = "reaches" if self.reached_goal else "does not reach"
+            lines += [
+                f"  tree sizes (nodes): {shown}",
+                f"  best path ({self.rule}): {len(self.best_path())} nodes, length {self.path_length():.4g} {unit}, "
+                f"{reach} the goal",
+            ]
+        return "\n".join(lines)
+
     def _iteration(self, iteration: int) -> int:
         """``iteration`` as a list index, checked (negative counts from the end)."""
         n = len(self.trees)

@@ -14,21 +14,42 @@ from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.checkpoint import CHECKPOINT, current_umask
+from rrtpi_mj.checkpoint import CHECKPOINT
 from rrtpi_mj.errors import OutputDirectoryError, RunDirectoryError
+from rrtpi_mj.manifest import MANIFEST, is_run_directory, read_manifest, record, remove_entry, unrecorded
 from rrtpi_mj.rrtpi import BEST_LEAF_RULES, Result
 
-__all__ = ["SavedRun", "check_output_dir", "load_run", "run_summary", "write_run"]
+__all__ = ["RUN_OUTPUTS", "SavedRun", "check_output_dir", "load_run", "run_summary", "write_run"]
+
+
+#: the entries a run writes (or may write: figures, a video) into its directory. A directory
+#: that is replaced with --force or resumed must not hold a file of one of these names that
+#: the package did not write (it would be overwritten); what is actually written is recorded
+#: in the manifest by each writer.
+RUN_OUTPUTS = (
+    "metrics.json",
+    "best_path.csv",
+    "tree.npz",
+    "tree.png",
+    "value.png",
+    "best_path.png",
+    "workspace.png",
+    "video.mp4",
+    CHECKPOINT,
+    MANIFEST,
+)
 
 
 def check_output_dir(out_dir: str | Path, *, force: bool = False) -> Path:
     """The absolute output path, refused if it cannot or should not be written.
 
     Refused: a path that is a file; the current directory or one above it; a non-empty
-    directory unless ``force``; and, even with ``force``, a non-empty directory that holds
-    neither a ``metrics.json`` nor a checkpoint (it is not an earlier run, and replacing it
-    would delete someone's files). An interrupted run (a checkpoint, no metrics.json) is
-    refused without ``force`` with the command that resumes it.
+    directory unless ``force``; and, even with ``force``, a non-empty directory that is not
+    an earlier run (it holds no manifest, metrics.json or checkpoint), or one that holds a
+    file the package did not write under the name of a run output (``RUN_OUTPUTS``). With
+    ``force`` only the entries the manifest lists are ever replaced (``rrtpi_mj.manifest``);
+    everything else in the directory is kept. An interrupted run (a checkpoint, no
+    metrics.json) is refused without ``force`` with the command that resumes it.
 
     Raises:
         OutputDirectoryError: with what to do instead.
@@ -48,12 +69,19 @@ def check_output_dir(out_dir: str | Path, *, force: bool = False) -> Path:
                     "pass --force to start it over, or choose another --out"
                 )
             raise OutputDirectoryError(
-                f"output directory {out} exists and is not empty; pass --force to replace it, or choose another --out"
+                f"output directory {out} exists and is not empty; pass --force to replace the run in it "
+                "(files it did not write are kept), or choose another --out"
             )
-        if not (out / "metrics.json").is_file() and not interrupted:
+        if not is_run_directory(out):
             raise OutputDirectoryError(
                 f"output directory {out} is not empty and holds no metrics.json, so it is not an earlier run; "
                 "--force replaces only run directories: choose another --out"
+            )
+        clash = [name for name in unrecorded(out) if name in RUN_OUTPUTS]
+        if clash:
+            raise OutputDirectoryError(
+                f"{out} holds {', '.join(clash)}, which rrtpi-mj did not write (they are not in its "
+                f"{MANIFEST}) and a run would overwrite: move them away, or choose another --out"
             )
     return out
 
@@ -148,21 +176,25 @@ def write_run(
     optimum: float | None = _UNSET,
     keep: tuple[str, ...] = (),
 ) -> Path:
-    """Write a run directory; nothing is left behind if writing fails.
+    """Write a run directory; nothing is left behind if writing fails, nothing of the user's is touched.
 
-    Everything is written into a hidden staging directory beside ``out_dir`` and renamed into
-    place at the end, so ``out_dir`` holds either the complete run or what it held before
-    (the entries of ``out_dir`` named in ``keep``, such as the run's checkpoint, are moved
-    into the new directory).
+    Every file is written into a hidden staging directory beside ``out_dir``; only when all
+    are complete are they renamed into ``out_dir`` one by one, metrics.json last (so a
+    directory with a metrics.json holds a complete run). The manifest
+    (``rrtpi_mj.manifest``) then lists exactly the files written here plus the entries named
+    in ``keep`` (such as the run's checkpoint). Entries an earlier write listed and this one
+    did not write are removed; entries no manifest lists (a user's notes, a video of their
+    own) are kept, and a file of theirs under the name of one written here is refused.
 
     Args:
         result: the finished run.
         out_dir: the directory to write.
-        force: replace a non-empty ``out_dir``.
+        force: replace the run in a non-empty ``out_dir``.
         figures: also write tree.png, value.png and best_path.png.
         extra: more JSON-able fields for metrics.json (e.g. the command line).
         rollout: the closed-loop policy's Rollout, to record with the tree path.
         optimum: see ``run_summary``.
+        keep: entries of ``out_dir`` that belong to this run and stay (e.g. ``checkpoint``).
 
     Returns:
         ``out_dir`` as a Path.
@@ -173,9 +205,6 @@ def write_run(
     out = check_output_dir(out_dir, force=force)
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
-    os.chmod(staging, 0o777 & ~current_umask())  # mkdtemp makes the directory private; the run gets the usual mode
-    trash: Path | None = None
-    moved: list[str] = []
     try:
         metrics = {**(extra or {}), **run_summary(result, rollout=rollout, optimum=optimum)}
         with open(staging / "metrics.json", "w") as fh:
@@ -216,26 +245,32 @@ def write_run(
             from rrtpi_mj.viz.plots import save_run_figures
 
             save_run_figures(result, staging)
-        for name in keep:
-            if (out / name).exists() and not (staging / name).exists():
-                os.replace(out / name, staging / name)
-                moved.append(name)
-        if out.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-            os.replace(out, trash / out.name)
-        os.replace(staging, out)
-    except BaseException:
-        if trash is not None and (trash / out.name).exists() and not out.exists():
-            os.replace(trash / out.name, out)  # put the earlier run back
-        for name in moved:
-            if (staging / name).exists() and out.is_dir() and not (out / name).exists():
-                os.replace(staging / name, out / name)
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+        _commit(staging, out, keep)
     finally:
-        if trash is not None:
-            shutil.rmtree(trash, ignore_errors=True)
+        shutil.rmtree(staging, ignore_errors=True)
     return out
+
+
+def _commit(staging: Path, out: Path, keep: tuple[str, ...]) -> None:
+    """Move the staged files into ``out`` (metrics.json last) and write its manifest."""
+    written = sorted(p.name for p in staging.iterdir())
+    out.mkdir(exist_ok=True)
+    earlier = read_manifest(out)
+    clash = [name for name in written if (out / name).exists() and name not in earlier]
+    if clash:
+        raise OutputDirectoryError(
+            f"{out} holds {', '.join(clash)}, which rrtpi-mj did not write: move them away, or choose another --out"
+        )
+    (out / "metrics.json").unlink(missing_ok=True)  # the run is incomplete until the new one is in place
+    for name in written:
+        if name != "metrics.json":
+            os.replace(staging / name, out / name)
+    kept = [name for name in keep if (out / name).exists()]
+    for name in set(earlier) - set(written) - set(kept):  # an earlier write's files that are not rewritten
+        remove_entry(out / name)
+    record(out, [*written, *kept], "run", replace=True)
+    if "metrics.json" in written:
+        os.replace(staging / "metrics.json", out / "metrics.json")
 
 
 @dataclass(frozen=True)

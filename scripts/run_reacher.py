@@ -11,4 +11,4 @@ import sys
 from rrtpi_mj.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(["run", "reacher", *sys.argv[1:]]))
+    sys.exit(main(["run", "reacher", *sys.argv[1:]], prog=sys.argv[0]))

@@ -122,6 +122,7 @@ class PuddleWorld(Robot):
     }
     hazard_name = "puddle"
     state_names = ("x", "y")
+    state_unit = "paper units"
     camera = "top"
     scene_z = 0.12  # above the puddle and goal slabs
     scene_lift = 0.05

@@ -116,6 +116,7 @@ class Reacher(Robot):
     # parents of terminal states); the task asks for a path into the target.
     DEFAULT_BEST = "goal-value"
     state_names = ("shoulder", "wrist")
+    state_unit = "rad"
     workspace_names = ("finger_x", "finger_y")
     camera = "fixed"  # dm_control's top-down view of the arena
     scene_z = 0.001  # the tree just above the floor

@@ -104,6 +104,9 @@ class Robot(Domain):
     workspace_names: ClassVar[tuple[str, ...]] = ()
     #: what a hazard is called in messages and plots
     hazard_name: ClassVar[str] = "hazard"
+    #: the unit of the planning states (and path lengths), and of the workspace, for what a person reads
+    state_unit: ClassVar[str] = "state units"
+    workspace_unit: ClassVar[str] = "m"
     #: the model's camera for videos
     camera: ClassVar[str]
     #: the height (world z) at which the tree is drawn into the scene, and how far above it the path
@@ -431,6 +434,15 @@ class Robot(Domain):
     def config(self) -> dict[str, Any]:
         """A JSON-able description; ``from_config`` rebuilds the robot from it."""
         return self.base_config()
+
+    def __repr__(self) -> str:
+        start = ", ".join(f"{x:.4g}" for x in self.start)
+        where = f" {self.workspace_unit}" if self.workspace_names else ""
+        return (
+            f"{type(self).__name__}(start=({start}) {self.state_unit}, goal={self.goal!r}{where}, "
+            f"{self.hazard_name}s=[{', '.join(map(repr, self.hazards))}]{where}, "
+            f"controller={self.controller_name!r}, step={self.step:.4g})"
+        )
 
     def with_options(self: RobotT, **overrides: Any) -> RobotT:
         """A new robot with the same constructor arguments except ``overrides`` (e.g. noise_std).
