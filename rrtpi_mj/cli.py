@@ -200,9 +200,8 @@ def _add_robot_parser(robots: Any, name: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``rrtpi-mj``."""
-    from rrtpi_mj.domains import ROBOTS
-
     from rrtpi_mj import __version__
+    from rrtpi_mj.domains import ROBOTS
 
     parser = argparse.ArgumentParser(
         prog="rrtpi-mj",
@@ -623,7 +622,9 @@ def _sig(x: float) -> str:
     return f"{x:.4g}"
 
 
-def _report(args: argparse.Namespace, world: Any, result: Any, rollout: Any, optimum: float | None, wall: float) -> None:
+def _report(
+    args: argparse.Namespace, world: Any, result: Any, rollout: Any, optimum: float | None, wall: float
+) -> None:
     """What a person reads after a run: the iterations, the best path and the policy, with units."""
     unit = getattr(world, "state_unit", "")
     joint = " in joint space" if getattr(world, "workspace_names", ()) else ""
@@ -639,7 +640,9 @@ def _report(args: argparse.Namespace, world: Any, result: Any, rollout: Any, opt
     )
     head = f"path ({unit})"
     w = len(head)
-    print(f"{'iter':>4} {'nodes':>7} {'goal nodes':>10} {'FPE its':>7} {'FPE stop':>9} {'seconds':>8} {head:>{w}}  goal")
+    print(
+        f"{'iter':>4} {'nodes':>7} {'goal nodes':>10} {'FPE its':>7} {'FPE stop':>9} {'seconds':>8} {head:>{w}}  goal"
+    )
     for h in result.history:
         print(
             f"{h.iteration:>4} {h.tree_size:>7} {h.goal_nodes:>10} {h.fpe_iterations:>7} {h.fpe_stopped:>9} "
@@ -654,7 +657,9 @@ def _report(args: argparse.Namespace, world: Any, result: Any, rollout: Any, opt
 
         tip = world.workspace(result.best_path())
         tip_length = float(np.linalg.norm(np.diff(tip, axis=0), axis=1).sum())
-        print(f"  its fingertip moves {_sig(tip_length)} {getattr(world, 'workspace_unit', '')} (straight between nodes)")
+        print(
+            f"  its fingertip moves {_sig(tip_length)} {getattr(world, 'workspace_unit', '')} (straight between nodes)"
+        )
     print(
         f"closed-loop policy on V: length {length(rollout.length)}, "
         f"{'reaches' if rollout.reached_goal else 'does not reach'} the goal ({rollout.stopped}, {rollout.steps} steps)"

@@ -117,23 +117,23 @@ def check_layout(data: Any, where: str = "layout") -> dict[str, Any]:
         _region(data["goal"], f"layout {where}: field 'goal'")
     if "hazards" in data:
         if not isinstance(data["hazards"], list | tuple):
-            raise ConfigurationError(f"layout {where}: field 'hazards' must be a list of regions, got {data['hazards']!r}")
+            raise ConfigurationError(
+                f"layout {where}: field 'hazards' must be a list of regions, got {data['hazards']!r}"
+            )
         for i, hazard in enumerate(data["hazards"]):
             _region(hazard, f"layout {where}: field 'hazards[{i}]'")
     return json.loads(json.dumps(dict(data)))  # plain JSON types (TOML may hold dates, tuples are lists)
 
 
 def _numbers(value: Any, what: str) -> None:
-    ok = isinstance(value, list | tuple) and all(
-        isinstance(x, int | float) and not isinstance(x, bool) for x in value
-    )
+    ok = isinstance(value, list | tuple) and all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
     if not ok:
         raise ConfigurationError(f"{what} must be a list of numbers, got {value!r}")
 
 
 def _region(value: Any, what: str) -> Region:
     if not isinstance(value, Mapping):
-        raise ConfigurationError(f"{what} must be a region like {{\"type\": \"box\", \"lo\": [x, y], \"hi\": [x, y]}}")
+        raise ConfigurationError(f'{what} must be a region like {{"type": "box", "lo": [x, y], "hi": [x, y]}}')
     kind = value.get("type")
     if kind not in _REGION_FIELDS:
         raise ConfigurationError(f"{what}: unknown region type {kind!r}; use 'box', 'disc' or 'capsule'")
