@@ -5,7 +5,8 @@
 (states, parents, rewards, terminal codes and, for RRST*, the edges' simulated ends), V at
 its nodes, and its IterationRecord and RRSTStats as JSON text. Every file is written to a
 temporary name, flushed to disk and renamed into place, so a file is either complete or
-absent, whenever the process dies.
+absent, whenever the process dies. ``start_checkpoint`` lists the folder in the run
+directory's manifest (``rrtpi_mj.manifest``), so that ``--force`` may remove it.
 
 Reading never unpickles or executes anything (``np.load(allow_pickle=False)``, JSON): V is
 refitted from each iteration's D by ``RRTPI.restore`` and checked against the saved V at the

@@ -1,4 +1,8 @@
-"""A run's output directory: metrics.json, best_path.csv, tree.npz and figures, written atomically and read back."""
+"""A run's output directory: metrics.json, best_path.csv, tree.npz and figures, written atomically and read back.
+
+Every file written is listed in the directory's manifest (``rrtpi_mj.manifest``); replacing a
+run touches only what the manifest lists.
+"""
 
 from __future__ import annotations
 
