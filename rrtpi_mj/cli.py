@@ -619,7 +619,7 @@ def _world(args: argparse.Namespace, layout: dict[str, Any] | None) -> Any:
 
 def _sig(x: float) -> str:
     """A number to 4 significant digits."""
-    return f"{x:.4g}"
+    return f"{x:#.4g}"
 
 
 def _report(

@@ -144,7 +144,7 @@ class Result:
             reach = "reaches" if self.reached_goal else "does not reach"
             lines += [
                 f"  tree sizes (nodes): {shown}",
-                f"  best path ({self.rule}): {len(self.best_path())} nodes, length {self.path_length():.4g} {unit}, "
+                f"  best path ({self.rule}): {len(self.best_path())} nodes, length {self.path_length():#.4g} {unit}, "
                 f"{reach} the goal",
             ]
         return "\n".join(lines)

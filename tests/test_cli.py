@@ -290,8 +290,8 @@ def test_the_reacher_report_has_units_and_4_significant_digits(tmp_path, capsys)
     printed = capsys.readouterr().out
     optimum = optimal_path(Reacher.preset("easy")).length
     metrics = json.loads((out / "metrics.json").read_text())
-    assert f"the optimum {optimum:.4g} rad)" in printed
-    assert f"length {metrics['path_length']:.4g} rad in joint space" in printed
+    assert f"the optimum {optimum:#.4g} rad)" in printed
+    assert f"length {metrics['path_length']:#.4g} rad in joint space" in printed
     assert "path (rad)" in printed and re.search(r"its fingertip moves [0-9.]+ m ", printed)
 
 
@@ -311,7 +311,7 @@ def test_reprs_are_short_and_readable():
     text = repr(result)
     assert text.splitlines()[0] == f"Result of 2 RRTPI iteration(s) on {world!r}"
     assert "tree sizes (nodes): 41, 41" in text
-    assert f"length {result.path_length():.4g} paper units" in text and "array" not in text
+    assert f"length {result.path_length():#.4g} paper units" in text and "array" not in text
     assert len(text.splitlines()) == 3 and str(result) == text
 
 
