@@ -72,6 +72,10 @@ class FreeSpace(Domain):
         valid = self.space.distance(states, ends) >= self.min_move
         return Transition(ends, np.full(n, -1.0), np.zeros(n, dtype=np.int8), valid)
 
+    def __repr__(self) -> str:
+        start = ", ".join(f"{x:.4g}" for x in self.start)
+        return f"FreeSpace(start=({start}), bounds={self.space.low}-{self.space.high}, step={self.step:.4g})"
+
     def classify(self, states: np.ndarray) -> np.ndarray:
         return np.full(len(np.asarray(states).reshape(-1, self.space.dim)), Terminal.NONE, dtype=np.int8)
 
