@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import heapq
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -10,7 +11,7 @@ from typing import NamedTuple
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
+from rrtpi_mj.domains.base import Domain, Terminal, Transition
 from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
 from rrtpi_mj.fpe import Experience
 from rrtpi_mj.nearest import GrowingKDTree
@@ -108,6 +109,9 @@ class RRSTStats(NamedTuple):
         rewire: RRST*'s connection counters (None without ``rewire``).
         diverged_extensions: of the failed extensions, those whose simulation diverged (a
             NaN or infinite state, or MuJoCo's reset after an instability warning).
+        redone_extensions: extensions simulated a second time because a node added earlier
+            in the same round became the sample's nearest (the cost of batching; 0 with
+            batch 1). The other counters do not depend on the batch.
     """
 
     samples_drawn: int
@@ -117,6 +121,7 @@ class RRSTStats(NamedTuple):
     seconds: float
     rewire: RewireStats | None = None
     diverged_extensions: int = 0
+    redone_extensions: int = 0
 
 
 #: batch="auto": a round extends len(tree) // AUTO_BATCH_DIVISOR nodes, at most AUTO_BATCH_MAX
@@ -226,32 +231,10 @@ class _Options(NamedTuple):
     connect_tolerance: float
 
 
-def _first_occurrences(points: np.ndarray) -> np.ndarray:
-    """(m,) bool: True at the first of each group of identical rows, in order."""
-    if len(points) < 2:
-        return np.ones(len(points), dtype=bool)
-    _, first = np.unique(points, axis=0, return_index=True)
-    keep = np.zeros(len(points), dtype=bool)
-    keep[first] = True
-    return keep
-
-
-def _drop_round_duplicates(space: StateSpace, ends: np.ndarray, ok: np.ndarray, min_move: float) -> None:
-    """Clear ``ok`` for every extension of one round that ends within ``min_move`` of an
-    earlier one of the same round (the tree's nodes are checked through the index)."""
-    cand = np.flatnonzero(ok)
-    if len(cand) < 2:
-        return
-    points = ends[cand]
-    close = space.distance(points[:, None, :], points[None, :, :]) < min_move
-    np.fill_diagonal(close, False)
-    if not close.any():
-        return
-    keep = np.ones(len(cand), dtype=bool)
-    for a in range(len(cand)):
-        if keep[a]:
-            keep[a + 1 :] &= ~close[a, a + 1 :]
-    ok[cand[~keep]] = False
+#: A distance within this relative margin of the threshold it is compared with (min_move, or
+#: a sample's distance to its nearest node) is settled through the index, exactly as the
+#: one-sample-at-a-time loop settles it, instead of by the round's own distance arithmetic.
+_MARGIN = 1e-9
 
 
 def _grow(
@@ -263,115 +246,44 @@ def _grow(
     progress: Progress | None,
 ) -> tuple[Tree, RRSTStats]:
     """The loop of construct_rrst, on validated arguments."""
-    batch, max_draws = options.batch, options.max_draws
-    skip = options.terminal_nearest == "skip"
     started = time.perf_counter()
-
-    space = domain.space
-    n_total = samples + 1
-    states = np.empty((n_total, space.dim))
-    parents = np.full(n_total, -1, dtype=np.int64)
-    rewards = np.zeros(n_total)
-    terminal = np.zeros(n_total, dtype=np.int8)
-    states[0] = domain.start
-    # Every node is indexed (index id == node id), so a sample a terminal node already sits
-    # on counts as reached. With "live", a second index holds the live nodes only.
-    index = GrowingKDTree(space.dim, period=space.period)
-    index.add(states[:1])
-    live_index = None if skip else GrowingKDTree(space.dim, period=space.period)
-    live_node = np.zeros(0 if skip else n_total, dtype=np.int64)  # live index id -> node id
-    if live_index is not None:
-        live_index.add(states[:1])
-    rewirer = (
-        Rewirer(
-            domain,
-            states,
-            parents,
-            rewards,
-            terminal,
-            index,
-            factor=options.rewire_factor,
-            tolerance=options.connect_tolerance,
-        )
-        if options.rewire
-        else None
-    )
-
-    n = 1
-    drawn = skipped = reached = failed = diverged = 0
+    growth = _Growth(domain, samples, rng, options, progress)
+    space, n_total, max_draws = domain.space, samples + 1, options.max_draws
+    noise_dim = growth.noise_dim
     pending = np.empty((0, space.dim))
-    report_every = max(1, samples // 100)
-    next_report = report_every
-    while n < n_total:
-        if drawn >= max_draws:
+    pending_noise = np.empty((0, noise_dim))
+    while growth.n < n_total:
+        if growth.drawn >= max_draws:
+            skip, skipped, reached = growth.skip, growth.skipped, growth.reached
             advice = (
                 "use terminal_nearest='live'"
                 if skip and skipped >= reached
                 else "g's particles are used up where it puts its mass: use more particles"
             )
             raise RRSTStalledError(
-                f"ConstructRRST drew {drawn} samples but added only {n - 1} of {samples} nodes "
+                f"ConstructRRST drew {growth.drawn} samples but added only {growth.n - 1} of {samples} nodes "
                 f"({skipped} skipped because their nearest node was terminal, {reached} already "
                 f"reached by a node): g puts nearly all its mass where the tree cannot grow; {advice}"
             )
-        want = min(round_size(batch, n), n_total - n, max_draws - drawn)
-        if len(pending) < want:
-            pending = np.concatenate([pending, sampler(max(_SAMPLE_BLOCK, want), rng)])
+        want = min(round_size(options.batch, growth.n), n_total - growth.n, max_draws - growth.drawn)
+        # Samples (and their noise) come in blocks of a fixed size, so that the i-th sample
+        # is the same whatever the rounds.
+        while len(pending) < want:
+            pending = np.concatenate([pending, np.asarray(sampler(_SAMPLE_BLOCK, rng), dtype=float)])
+            if growth.noise_rng is not None:
+                block = growth.noise_rng.standard_normal((_SAMPLE_BLOCK, noise_dim))
+                pending_noise = np.concatenate([pending_noise, block])
         targets, pending = pending[:want], pending[want:]
-        drawn += want
-        dist, near = index.query(targets)
-        # A sample a node already sits on, or drawn twice in one round, adds nothing new.
-        keep = (dist >= domain.min_move) & _first_occurrences(targets)
-        reached += int(want - keep.sum())
-        dead = keep & (terminal[near] != Terminal.NONE)
-        if skip:
-            skipped += int(dead.sum())
-            keep &= ~dead
-        elif dead.any():
-            assert live_index is not None
-            _, hits = live_index.query(targets[dead])
-            near = near.copy()
-            near[dead] = live_node[hits]
-        if not keep.all():
-            targets, near = targets[keep], near[keep]
-            if len(near) == 0:
-                continue
-        outcome = domain.extend(states[near], targets, rng)
-        reached_states = space.normalize(outcome.next_states)
-        ok = np.asarray(outcome.valid, dtype=bool)
-        if outcome.diverged is not None:
-            diverged += int(np.count_nonzero(outcome.diverged))
-        if ok.any():
-            # An extension that ends on an existing node (a live node re-extended toward a
-            # sample deep inside a terminal region, say) would add a copy of it.
-            ok[ok] = index.query(reached_states[ok])[0] >= domain.min_move
-            if batch != 1:
-                _drop_round_duplicates(space, reached_states, ok, domain.min_move)
-        failed += int(len(ok) - ok.sum())
-        k = int(ok.sum())
-        if k == 0:
-            continue
-        new = np.arange(n, n + k)
-        states[new] = reached_states[ok]
-        parents[new] = near[ok]
-        rewards[new] = outcome.rewards[ok]
-        terminal[new] = outcome.terminal[ok]
-        if rewirer is None:
-            index.add(states[new])
-        else:  # one node at a time: each may connect to the ones before it
-            for node in new:
-                index.add(states[node : node + 1])
-                rewirer.add(int(node), int(node) + 1, rng)
-        if live_index is not None:
-            alive = new[terminal[new] == Terminal.NONE]
-            live_node[len(live_index) : len(live_index) + len(alive)] = alive
-            live_index.add(states[alive])
-        n += k
-        if progress is not None and n - 1 >= next_report:
-            progress(n - 1, samples)
-            next_report = n - 1 + report_every
+        noise = None
+        if growth.noise_rng is not None:
+            noise, pending_noise = pending_noise[:want], pending_noise[want:]
+        growth.drawn += want
+        growth.round(targets, noise)
+    growth.flush()
     if progress is not None:
         progress(samples, samples)
+    states, parents, rewards, terminal = growth.states, growth.parents, growth.rewards, growth.terminal
+    rewirer = growth.rewirer
     arrivals = None
     if rewirer is not None:
         # Rewired nodes may hang below younger ones: renumber so parents precede children.
@@ -384,12 +296,319 @@ def _grow(
             arrivals = rewirer.arrivals[order]
     tree = Tree(states=states, parents=parents, rewards=rewards, terminal=terminal, arrivals=arrivals)
     stats = RRSTStats(
-        drawn,
-        skipped,
-        reached,
-        failed,
+        growth.drawn,
+        growth.skipped,
+        growth.reached,
+        growth.failed,
         time.perf_counter() - started,
         None if rewirer is None else rewirer.stats(),
-        diverged,
+        growth.diverged,
+        growth.redone,
     )
     return tree, stats
+
+
+class _Round(NamedTuple):
+    """One round's speculation: every sample settled against the tree as the round found it.
+
+    All arrays are (R,) (``ends`` (R, d)), in sample order.
+    """
+
+    targets: np.ndarray
+    noise: np.ndarray | None
+    dist: np.ndarray  # to the nearest node
+    reached: np.ndarray  # a node lies within min_move
+    dead: np.ndarray  # not reached, and the nearest node is terminal
+    live_dist: np.ndarray  # to the nearest live node, where dead ("live" only; else inf)
+    extended: np.ndarray  # an extension was simulated (not reached, not skipped)
+    source: np.ndarray  # the node extended
+    ends: np.ndarray
+    valid: np.ndarray
+    rewards: np.ndarray
+    codes: np.ndarray
+    diverged: np.ndarray
+    accepted: np.ndarray  # valid and not within min_move of a node
+
+
+class _Growth:
+    """A tree under construction, grown in exact speculative rounds.
+
+    A round of R samples is settled, in one batch, against the tree as the round found it
+    (``_speculate``): nearest nodes, one ``domain.extend`` call, the duplicate checks. Then it is
+    walked in sample order. Sample j's speculative outcome is what the one-at-a-time loop gives
+    unless a node accepted earlier in the same round "threatens" it: lies at most as far from
+    the sample as its nearest node (or its nearest live node, where that one is terminal), or
+    within min_move of its extension's end. A threatened sample is settled again through the
+    index with the round's earlier nodes in it, exactly as the one-at-a-time loop settles it
+    (its extension simulated again if its nearest node changed: ``redone``), and the samples
+    after it are checked against its outcome. Extensions must not depend on the batch they are
+    simulated in (each sample brings its own noise), so every round size gives the same tree.
+    """
+
+    def __init__(
+        self, domain: Domain, samples: int, rng: np.random.Generator, options: _Options, progress: Progress | None
+    ) -> None:
+        space = domain.space
+        self.domain, self.space, self.rng = domain, space, rng
+        self.min_move = float(domain.min_move)
+        self.skip = options.terminal_nearest == "skip"
+        n_total = samples + 1
+        self.states = np.empty((n_total, space.dim))
+        self.parents = np.full(n_total, -1, dtype=np.int64)
+        self.rewards = np.zeros(n_total)
+        self.terminal = np.zeros(n_total, dtype=np.int8)
+        self.states[0] = domain.start
+        # Every node is indexed (index id == node id), so a sample a terminal node already sits
+        # on counts as reached. With "live", a second index holds the live nodes only.
+        self.index = GrowingKDTree(space.dim, period=space.period)
+        self.index.add(self.states[:1])
+        self.live_index = None if self.skip else GrowingKDTree(space.dim, period=space.period)
+        self.live_node = np.zeros(0 if self.skip else n_total, dtype=np.int64)  # live index id -> node id
+        if self.live_index is not None:
+            self.live_index.add(self.states[:1])
+        self.n = 1  # nodes in the arrays
+        self.indexed = 1  # of those, the ones in the indexes (and rewired); the rest wait for flush()
+        # Noise is drawn per sample, from a stream of its own, so that no extension's noise
+        # depends on which others share its batch; RRST*'s connections draw from another.
+        self.noise_dim = int(getattr(domain, "noise_dim", 0) or 0)
+        self.noise_rng: np.random.Generator | None = None
+        self.connect_rng = rng
+        if self.noise_dim > 0:
+            seeds = np.random.SeedSequence(int(rng.integers(2**63))).spawn(2)
+            self.noise_rng, self.connect_rng = (np.random.default_rng(s) for s in seeds)
+        self.rewirer = (
+            Rewirer(
+                domain,
+                self.states,
+                self.parents,
+                self.rewards,
+                self.terminal,
+                self.index,
+                factor=options.rewire_factor,
+                tolerance=options.connect_tolerance,
+            )
+            if options.rewire
+            else None
+        )
+        self.drawn = self.skipped = self.reached = self.failed = self.diverged = self.redone = 0
+        self.samples = samples
+        self.progress = progress
+        self.report_every = max(1, samples // 100)
+        self.next_report = self.report_every
+
+    # -- the tree's arrays and indexes ----------------------------------------------------------
+
+    def _append(self, states: np.ndarray, parents: np.ndarray, rewards: np.ndarray, codes: np.ndarray) -> None:
+        k = len(states)
+        if k == 0:
+            return
+        new = slice(self.n, self.n + k)
+        self.states[new], self.parents[new], self.rewards[new], self.terminal[new] = states, parents, rewards, codes
+        self.n += k
+        if self.progress is not None:
+            while self.n - 1 >= self.next_report:  # the one-at-a-time loop's reports, in order
+                self.progress(self.next_report, self.samples)
+                self.next_report += self.report_every
+
+    def flush(self) -> None:
+        """Index the nodes appended since the last flush (and make RRST*'s connections, in order)."""
+        lo, hi = self.indexed, self.n
+        if lo == hi:
+            return
+        self.index.add(self.states[lo:hi])
+        if self.live_index is not None:
+            alive = lo + np.flatnonzero(self.terminal[lo:hi] == Terminal.NONE)
+            self.live_node[len(self.live_index) : len(self.live_index) + len(alive)] = alive
+            self.live_index.add(self.states[alive])
+        self.indexed = hi
+        if self.rewirer is not None:
+            # A connection changes parents, rewards and arrivals, never a node's state or
+            # terminal code, so the growth does not depend on when they are made.
+            for node in range(lo, hi):
+                self.rewirer.add(node, node + 1, self.connect_rng)
+
+    def _extend(self, sources: np.ndarray, targets: np.ndarray, noise: np.ndarray | None) -> Transition:
+        if noise is None:
+            return self.domain.extend(self.states[sources], targets, self.rng)
+        return self.domain.extend(self.states[sources], targets, self.rng, noise=noise)  # type: ignore[call-arg]
+
+    # -- one round ------------------------------------------------------------------------------
+
+    def _speculate(self, targets: np.ndarray, noise: np.ndarray | None) -> tuple[_Round, np.ndarray]:
+        """The round settled against the indexed tree, and (R,) where a margin case needs the index."""
+        self.flush()
+        r, mm = len(targets), self.min_move
+        dist, near = self.index.query(targets)
+        reached = dist < mm
+        dead = ~reached & (self.terminal[near] != Terminal.NONE)
+        source = near
+        live_dist = np.full(r, np.inf)
+        if self.skip:
+            extended = ~reached & ~dead
+        else:
+            extended = ~reached
+            if dead.any():
+                assert self.live_index is not None
+                live_dist[dead], hits = self.live_index.query(targets[dead])
+                source = near.copy()
+                source[dead] = self.live_node[hits]
+        ends = np.zeros((r, self.space.dim))
+        valid = np.zeros(r, dtype=bool)
+        rewards = np.zeros(r)
+        codes = np.zeros(r, dtype=np.int8)
+        diverged = np.zeros(r, dtype=bool)
+        accepted = np.zeros(r, dtype=bool)
+        margin = np.abs(dist - mm) <= _MARGIN * mm
+        rows = np.flatnonzero(extended)
+        if len(rows):
+            out = self._extend(source[rows], targets[rows], None if noise is None else noise[rows])
+            ends[rows] = self.space.normalize(out.next_states)
+            valid[rows] = np.asarray(out.valid, dtype=bool)
+            rewards[rows] = out.rewards
+            codes[rows] = out.terminal
+            if out.diverged is not None:
+                diverged[rows] = np.asarray(out.diverged, dtype=bool)
+            ok = rows[valid[rows]]
+            if len(ok):
+                # An extension that ends on an existing node (a live node re-extended toward a
+                # sample deep inside a terminal region, say) would add a copy of it.
+                end_dist = self.index.query(ends[ok])[0]
+                accepted[ok] = end_dist >= mm
+                margin[ok] |= np.abs(end_dist - mm) <= _MARGIN * mm
+        spec = _Round(
+            targets=targets,
+            noise=noise,
+            dist=dist,
+            reached=reached,
+            dead=dead,
+            live_dist=live_dist,
+            extended=extended,
+            source=source,
+            ends=ends,
+            valid=valid,
+            rewards=rewards,
+            codes=codes,
+            diverged=diverged,
+            accepted=accepted,
+        )
+        return spec, margin
+
+    def _threats(
+        self, spec: _Round, rows: np.ndarray, nodes: np.ndarray, states: np.ndarray, codes: np.ndarray
+    ) -> np.ndarray:
+        """(len(rows), len(nodes)) whether node-to-be ``nodes[b]`` (a round sample's accepted
+        extension, ending at ``states[b]`` with Terminal code ``codes[b]``) may change the
+        outcome of round sample ``rows[a]``: it comes before it and lies at most as far from
+        its target as its nearest node (or, where that one is terminal, its nearest live node,
+        if itself live), or within min_move of its accepted extension's end."""
+        widen = 1.0 + _MARGIN
+        space = self.space
+        to_target = space.distance(spec.targets[rows][:, None, :], states[None, :, :])
+        before = nodes[None, :] < rows[:, None]
+        near = (to_target <= widen * spec.dist[rows][:, None]) & ~spec.reached[rows][:, None]
+        if not self.skip:
+            live = codes == Terminal.NONE
+            near |= spec.dead[rows][:, None] & live[None, :] & (to_target <= widen * spec.live_dist[rows][:, None])
+        acc = spec.accepted[rows]
+        if acc.any():
+            to_end = space.distance(spec.ends[rows[acc]][:, None, :], states[None, :, :])
+            near[acc] |= to_end < widen * self.min_move
+        return near & before
+
+    def round(self, targets: np.ndarray, noise: np.ndarray | None) -> None:
+        """Settle R samples, in order, exactly as the one-at-a-time loop would."""
+        spec, margin = self._speculate(targets, noise)
+        r = len(targets)
+        accepted = spec.accepted.copy()  # what the walk holds true so far: settled, or speculated
+        ends = spec.ends.copy()
+        codes = spec.codes.copy()
+        threats: dict[int, set[int]] = {}
+        if r > 1:
+            nodes = np.flatnonzero(accepted)
+            if len(nodes):
+                hit = self._threats(spec, np.arange(r), nodes, ends[nodes], codes[nodes])
+                for a in np.flatnonzero(hit.any(axis=1)).tolist():
+                    threats[a] = set(nodes[hit[a]].tolist())
+            margin[0] = False  # the first sample meets the tree exactly as the index holds it
+            for a in np.flatnonzero(margin).tolist():
+                threats.setdefault(a, set())
+        else:
+            margin[:] = False
+        todo = sorted(threats)
+        heapq.heapify(todo)
+        done = 0  # samples before this one are settled
+        while todo:
+            j = heapq.heappop(todo)
+            if j < done or not (margin[j] or any(accepted[i] for i in threats[j])):
+                continue
+            self._commit(spec, done, j)
+            outcome = self._settle(spec, j)
+            done = j + 1
+            if outcome is None:
+                if not accepted[j]:
+                    continue
+            elif accepted[j] and np.array_equal(outcome[0], ends[j]):
+                continue
+            for k in threats:
+                threats[k].discard(j)
+            accepted[j] = outcome is not None
+            if outcome is None or j + 1 >= r:
+                continue
+            ends[j], codes[j] = outcome
+            later = np.arange(j + 1, r)
+            hit = self._threats(spec, later, np.array([j]), ends[j : j + 1], codes[j : j + 1])[:, 0]
+            for k in later[hit].tolist():
+                if k not in threats:
+                    threats[k] = set()
+                    heapq.heappush(todo, k)
+                threats[k].add(j)
+        self._commit(spec, done, r)
+
+    def _commit(self, spec: _Round, lo: int, hi: int) -> None:
+        """Samples lo..hi-1 as speculated (none of them is threatened by an accepted node)."""
+        if lo >= hi:
+            return
+        part = slice(lo, hi)
+        self.reached += int(np.count_nonzero(spec.reached[part]))
+        if self.skip:
+            self.skipped += int(np.count_nonzero(spec.dead[part]))
+        extended = spec.extended[part]
+        accepted = spec.accepted[part]
+        self.diverged += int(np.count_nonzero(spec.diverged[part]))
+        self.failed += int(np.count_nonzero(extended & ~accepted))
+        rows = lo + np.flatnonzero(accepted)
+        self._append(spec.ends[rows], spec.source[rows], spec.rewards[rows], spec.codes[rows])
+
+    def _settle(self, spec: _Round, j: int) -> tuple[np.ndarray, int] | None:
+        """Sample j through the index with every earlier node in it (the one-at-a-time loop's
+        step); (end, code) if it added a node."""
+        self.flush()
+        mm = self.min_move
+        target = spec.targets[j : j + 1]
+        dist, near = self.index.query(target)
+        if dist[0] < mm:
+            self.reached += 1
+            return None
+        source = int(near[0])
+        if self.terminal[source] != Terminal.NONE:
+            if self.skip:
+                self.skipped += 1
+                return None
+            assert self.live_index is not None
+            source = int(self.live_node[self.live_index.query(target)[1][0]])
+        if spec.extended[j] and source == spec.source[j]:
+            end, valid, reward, code = spec.ends[j], bool(spec.valid[j]), spec.rewards[j], int(spec.codes[j])
+            diverged = bool(spec.diverged[j])
+        else:
+            noise = None if spec.noise is None else spec.noise[j : j + 1]
+            out = self._extend(np.array([source]), target, noise)
+            self.redone += 1
+            end = self.space.normalize(out.next_states)[0]
+            valid, reward, code = bool(out.valid[0]), float(out.rewards[0]), int(out.terminal[0])
+            diverged = out.diverged is not None and bool(out.diverged[0])
+        self.diverged += int(diverged)
+        if not valid or self.index.query(end[None])[0][0] < mm:
+            self.failed += 1
+            return None
+        self._append(end[None], np.array([source]), np.array([reward]), np.array([code], dtype=np.int8))
+        return end, code

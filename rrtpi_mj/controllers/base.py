@@ -37,14 +37,23 @@ class LocalController(abc.ABC):
     #: the largest distance one extension intends to move, in state-space units.
     step: float
 
+    #: standard normal numbers one extension draws (0 for a deterministic controller)
+    noise_dim: int = 0
+
     @abc.abstractmethod
-    def move(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def move(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> np.ndarray:
         """Run one extension from each state toward its target.
 
         Args:
             states: (B, d) start states.
             targets: (B, d) the random samples to move toward.
             rng: the source of any actuator noise.
+            noise: (B, noise_dim) standard normal numbers to use instead of drawing from
+                ``rng``: row i is extension i's noise, whatever the rest of the batch (so a
+                caller that fixes each extension's noise gets results that do not depend on
+                how it batches them). Ignored by a deterministic controller.
 
         Returns:
             (B, K, d) the states along each motion, K >= 2, first the start, last the end;

@@ -25,7 +25,9 @@ class KinematicController(LocalController):
         self.space = space
         self.step = float(step)
 
-    def move(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        del rng  # deterministic
+    def move(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> np.ndarray:
+        del rng, noise  # deterministic
         ends = steer(self.space, states, targets, self.step)
         return np.stack([states, ends], axis=1)

@@ -10,7 +10,7 @@ import numpy as np
 import qpsolvers
 
 from rrtpi_mj.controllers.base import LocalController
-from rrtpi_mj.controllers.pd import PDController
+from rrtpi_mj.controllers.pd import PDController, _offsets
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.validation import positive_int
 
@@ -175,11 +175,18 @@ class MinkIKController(LocalController):
     def substep_seconds(self) -> float:
         return self.pd.substep_seconds
 
-    def move(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    @property
+    def noise_dim(self) -> int:  # type: ignore[override]
+        """d standard normals per extension with setpoint noise, else 0."""
+        return self.space.dim if self.noise_std > 0 else 0
+
+    def move(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> np.ndarray:
         states = np.asarray(states, dtype=float)
         setpoints = self.ik_targets(states, targets)
         if self.noise_std > 0:
-            setpoints = setpoints + rng.normal(0.0, self.noise_std, size=setpoints.shape)
+            setpoints = setpoints + _offsets(self.noise_std, setpoints.shape, rng, noise)
         return self.pd.simulate(states, self.pd.clip(setpoints))
 
     def config(self) -> dict[str, object]:

@@ -95,11 +95,22 @@ class PDController(LocalController):
         self._low = np.where(space.wrap, -np.inf, space.low)
         self._high = np.where(space.wrap, np.inf, space.high)
 
-    def setpoints(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """(B, d) the servo setpoints for these extensions (noise included, kept in bounds)."""
+    @property
+    def noise_dim(self) -> int:  # type: ignore[override]
+        """d standard normals per extension with setpoint noise, else 0."""
+        return self.space.dim if self.noise_std > 0 else 0
+
+    def setpoints(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(B, d) the servo setpoints for these extensions (noise included, kept in bounds).
+
+        ``noise`` (B, d), if given, holds each extension's standard normals (scaled by
+        ``noise_std``); otherwise they are drawn from ``rng``.
+        """
         points = steer(self.space, states, targets, self.step)
         if self.noise_std > 0:
-            points = points + rng.normal(0.0, self.noise_std, size=points.shape)
+            points = points + _offsets(self.noise_std, points.shape, rng, noise)
         return self.clip(points)
 
     def clip(self, setpoints: np.ndarray) -> np.ndarray:
@@ -163,8 +174,10 @@ class PDController(LocalController):
     def substep_seconds(self) -> float:
         return float(self.model.opt.timestep)
 
-    def move(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return self.simulate(states, self.setpoints(states, targets, rng))
+    def move(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> np.ndarray:
+        return self.simulate(states, self.setpoints(states, targets, rng, noise))
 
     def config(self) -> dict[str, object]:
         return {
@@ -176,3 +189,13 @@ class PDController(LocalController):
             "kp": self.model.actuator_gainprm[:, 0].tolist(),
             "kv": (-self.model.actuator_biasprm[:, 2]).tolist(),
         }
+
+
+def _offsets(std: float, shape: tuple[int, ...], rng: np.random.Generator, noise: np.ndarray | None) -> np.ndarray:
+    """Gaussian setpoint offsets: ``std`` times the given standard normals, or drawn from ``rng``."""
+    if noise is None:
+        return rng.normal(0.0, std, size=shape)
+    noise = np.asarray(noise, dtype=float)
+    if noise.shape != shape:
+        raise ConfigurationError(f"noise must have shape {shape}, got {noise.shape}")
+    return std * noise

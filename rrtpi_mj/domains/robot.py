@@ -376,8 +376,19 @@ class Robot(Domain):
         grazed = np.where(hit & ~ok, entry.segment, -1)
         return next_states, codes, np.where(ok, entry.segment, -1), grazed
 
-    def extend(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> Transition:
+    @property
+    def noise_dim(self) -> int:
+        """Standard normal numbers one extension draws (the controller's; 0 when deterministic)."""
+        return int(getattr(self.controller, "noise_dim", 0))
+
+    def extend(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> Transition:
         """ExtendTowards for a batch (see ``Domain.extend``).
+
+        ``noise`` (B, noise_dim) gives each extension its own standard normals instead of
+        drawing them from ``rng`` (ConstructRRST does, so that its trees do not depend on
+        how it batches extensions).
 
         Next states come back normalised (wrapped angles in [low, high)). An extension is
         invalid (it never enters the tree) when its simulation diverged (the controller
@@ -388,7 +399,9 @@ class Robot(Domain):
         ``min_move``. Next states within the slack are clipped back in.
         """
         states = np.asarray(states, dtype=float)
-        path = self.controller.move(states, np.asarray(targets, dtype=float), rng)
+        path = self.controller.move(
+            states, np.asarray(targets, dtype=float), rng, *(() if noise is None else (noise,))
+        )
         # A diverged simulation (the controllers return NaN for it) is refused and counted;
         # its row is replaced by a motion that stays at its start, so nothing below sees NaN.
         diverged = ~np.all(np.isfinite(path), axis=(1, 2))
