@@ -24,7 +24,11 @@ from pykdtree.kdtree import KDTree
 
 from rrtpi_mj.errors import ConfigurationError
 
-__all__ = ["GrowingKDTree"]
+__all__ = ["GrowingKDTree", "nearest"]
+
+#: a query of more than this many (query, buffer point) pairs searches the buffer through a
+#: k-d tree built for it (kept until the buffer changes) instead of by brute force
+_BUFFER_TREE_PAIRS = 8192
 
 
 class GrowingKDTree:
@@ -70,6 +74,7 @@ class GrowingKDTree:
         self._points = np.empty((max(1024, buffer_size), dim))
         self._n = 0
         self._levels: list[tuple[int, int, KDTree]] = []  # (start, end, tree), oldest first
+        self._buffer_tree: tuple[int, KDTree] | None = None  # (end, tree) over the buffer, if built
 
     def __len__(self) -> int:
         return self._n
@@ -154,19 +159,41 @@ class GrowingKDTree:
                 best_i = np.where(better, i, best_i)
         lo = self._indexed_end
         if lo < self._n:
-            buf = self._points[lo : self._n]
-            diff = buf[None, :, :] - queries[:, None, :]
-            if len(self._shifts) > 1:
-                wrap = np.isfinite(self.period)
-                p = np.where(wrap, self.period, 1.0)
-                diff = np.where(wrap, diff - p * np.floor(diff / p + 0.5), diff)
-            sq = np.einsum("qnd,qnd->qn", diff, diff)
-            j = sq.argmin(axis=1)
-            d = np.sqrt(sq[np.arange(n_q), j])
+            if n_q * (self._n - lo) > _BUFFER_TREE_PAIRS and self._n - lo >= 32:
+                d, j = self._query_buffer_tree(lo, shifted, n_q)
+            else:
+                d, j = self._query_buffer(lo, queries)
             better = d < best_d
             best_d = np.where(better, d, best_d)
             best_i = np.where(better, j + lo, best_i)
         return best_d, best_i
+
+    def _query_buffer(self, lo: int, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Brute force over the buffer: (q,) distances and buffer offsets."""
+        buf = self._points[lo : self._n]
+        diff = buf[None, :, :] - queries[:, None, :]
+        if len(self._shifts) > 1:
+            wrap = np.isfinite(self.period)
+            p = np.where(wrap, self.period, 1.0)
+            diff = np.where(wrap, diff - p * np.floor(diff / p + 0.5), diff)
+        sq = np.einsum("qnd,qnd->qn", diff, diff)
+        j = sq.argmin(axis=1)
+        return np.sqrt(sq[np.arange(len(queries)), j]), j
+
+    def _query_buffer_tree(self, lo: int, shifted: np.ndarray, n_q: int) -> tuple[np.ndarray, np.ndarray]:
+        """The buffer through a k-d tree of its own (built once per buffer content)."""
+        if self._buffer_tree is None or self._buffer_tree[0] != self._n or self._indexed_end != lo:
+            data = np.ascontiguousarray(self._points[lo : self._n])
+            self._buffer_tree = (self._n, KDTree(data, leafsize=self.leafsize))
+        tree = self._buffer_tree[1]
+        dist, idx = tree.query(shifted, k=1)
+        n_s = len(self._shifts)
+        if n_s == 1:
+            return dist, idx.astype(np.int64)
+        dist, idx = dist.reshape(n_s, n_q), idx.reshape(n_s, n_q)
+        which = dist.argmin(axis=0)
+        columns = np.arange(n_q)
+        return dist[which, columns], idx[which, columns].astype(np.int64)
 
     def query_radius(self, point: np.ndarray, radius: float, *, k: int = 16) -> np.ndarray:
         """The insertion ids of every point within ``radius`` (wrapped distance, inclusive) of one point.
@@ -204,3 +231,41 @@ class GrowingKDTree:
                 diff = np.where(wrap, diff - p * np.floor(diff / p + 0.5), diff)
             found.append(np.flatnonzero(np.einsum("nd,nd->n", diff, diff) <= radius * radius) + lo)
         return np.unique(np.concatenate(found)) if found else np.empty(0, dtype=np.int64)
+
+
+def nearest(
+    points: np.ndarray, queries: np.ndarray, period: np.ndarray | None = None, *, k: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """The k nearest of a fixed set of points to each query (exact, wrapped), nearest first.
+
+    Args:
+        points: (n, d) points, within one period on wrapped axes.
+        queries: (q, d) query points, within one period on wrapped axes.
+        period: (d,) period of each wrapped coordinate, inf where it does not wrap (None: none).
+        k: neighbours per query, >= 1.
+
+    Returns:
+        dist: (q, k) distances; idx: (q, k) int64 point ids. On a wrapped axis each point is
+        also found at its images one period away, so a point may come back more than once
+        (then with a larger distance); missing neighbours (fewer than k points) are inf, -1.
+    """
+    points = np.asarray(points, dtype=float)
+    queries = np.ascontiguousarray(queries, dtype=float)
+    n = len(points)
+    if n == 0:
+        return np.full((len(queries), k), np.inf), np.full((len(queries), k), -1, dtype=np.int64)
+    if period is not None and np.isfinite(period).any():
+        period = np.asarray(period, dtype=float)
+        wrapped = np.flatnonzero(np.isfinite(period))
+        copies = []
+        for combo in itertools.product((0.0, 1.0, -1.0), repeat=len(wrapped)):
+            shift = np.zeros(points.shape[1])
+            shift[wrapped] = np.asarray(combo) * period[wrapped]
+            copies.append(points + shift)
+        points = np.concatenate(copies)
+    tree = KDTree(np.ascontiguousarray(points), leafsize=16)
+    dist, idx = tree.query(queries, k=k)
+    dist = np.asarray(dist, dtype=float).reshape(len(queries), k)
+    idx = np.asarray(idx, dtype=np.int64).reshape(len(queries), k)
+    found = idx < len(points)  # pykdtree marks a missing neighbour with the id len(points)
+    return np.where(found, dist, np.inf), np.where(found, idx % n, -1)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import heapq
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -14,7 +13,7 @@ from threadpoolctl import threadpool_limits
 from rrtpi_mj.domains.base import Domain, Terminal, Transition
 from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
 from rrtpi_mj.fpe import Experience
-from rrtpi_mj.nearest import GrowingKDTree
+from rrtpi_mj.nearest import GrowingKDTree, nearest
 from rrtpi_mj.rewire import Rewirer, RewireStats, check_rewire_factor, topological_order
 from rrtpi_mj.validation import finite_float, positive_int
 
@@ -303,47 +302,13 @@ def _grow(
         time.perf_counter() - started,
         None if rewirer is None else rewirer.stats(),
         growth.diverged,
-        growth.redone,
+        growth.simulated - (growth.drawn - growth.reached - growth.skipped),
     )
     return tree, stats
 
 
-class _Round(NamedTuple):
-    """One round's speculation: every sample settled against the tree as the round found it.
-
-    All arrays are (R,) (``ends`` (R, d)), in sample order.
-    """
-
-    targets: np.ndarray
-    noise: np.ndarray | None
-    dist: np.ndarray  # to the nearest node
-    reached: np.ndarray  # a node lies within min_move
-    dead: np.ndarray  # not reached, and the nearest node is terminal
-    live_dist: np.ndarray  # to the nearest live node, where dead ("live" only; else inf)
-    extended: np.ndarray  # an extension was simulated (not reached, not skipped)
-    source: np.ndarray  # the node extended
-    ends: np.ndarray
-    valid: np.ndarray
-    rewards: np.ndarray
-    codes: np.ndarray
-    diverged: np.ndarray
-    accepted: np.ndarray  # valid and not within min_move of a node
-
-
 class _Growth:
-    """A tree under construction, grown in exact speculative rounds.
-
-    A round of R samples is settled, in one batch, against the tree as the round found it
-    (``_speculate``): nearest nodes, one ``domain.extend`` call, the duplicate checks. Then it is
-    walked in sample order. Sample j's speculative outcome is what the one-at-a-time loop gives
-    unless a node accepted earlier in the same round "threatens" it: lies at most as far from
-    the sample as its nearest node (or its nearest live node, where that one is terminal), or
-    within min_move of its extension's end. A threatened sample is settled again through the
-    index with the round's earlier nodes in it, exactly as the one-at-a-time loop settles it
-    (its extension simulated again if its nearest node changed: ``redone``), and the samples
-    after it are checked against its outcome. Extensions must not depend on the batch they are
-    simulated in (each sample brings its own noise), so every round size gives the same tree.
-    """
+    """A tree under construction, grown in exact speculative rounds (see ``round``)."""
 
     def __init__(
         self, domain: Domain, samples: int, rng: np.random.Generator, options: _Options, progress: Progress | None
@@ -390,7 +355,7 @@ class _Growth:
             if options.rewire
             else None
         )
-        self.drawn = self.skipped = self.reached = self.failed = self.diverged = self.redone = 0
+        self.drawn = self.skipped = self.reached = self.failed = self.diverged = self.simulated = 0
         self.samples = samples
         self.progress = progress
         self.report_every = max(1, samples // 100)
@@ -428,187 +393,229 @@ class _Growth:
                 self.rewirer.add(node, node + 1, self.connect_rng)
 
     def _extend(self, sources: np.ndarray, targets: np.ndarray, noise: np.ndarray | None) -> Transition:
+        """``domain.extend`` from (B, d) source states, each sample with its own noise."""
+        self.simulated += len(sources)
         if noise is None:
-            return self.domain.extend(self.states[sources], targets, self.rng)
-        return self.domain.extend(self.states[sources], targets, self.rng, noise=noise)  # type: ignore[call-arg]
+            return self.domain.extend(sources, targets, self.rng)
+        return self.domain.extend(sources, targets, self.rng, noise=noise)  # type: ignore[call-arg]
 
     # -- one round ------------------------------------------------------------------------------
 
-    def _speculate(self, targets: np.ndarray, noise: np.ndarray | None) -> tuple[_Round, np.ndarray]:
-        """The round settled against the indexed tree, and (R,) where a margin case needs the index."""
-        self.flush()
-        r, mm = len(targets), self.min_move
-        dist, near = self.index.query(targets)
-        reached = dist < mm
-        dead = ~reached & (self.terminal[near] != Terminal.NONE)
-        source = near
-        live_dist = np.full(r, np.inf)
-        if self.skip:
-            extended = ~reached & ~dead
-        else:
-            extended = ~reached
-            if dead.any():
-                assert self.live_index is not None
-                live_dist[dead], hits = self.live_index.query(targets[dead])
-                source = near.copy()
-                source[dead] = self.live_node[hits]
-        ends = np.zeros((r, self.space.dim))
-        valid = np.zeros(r, dtype=bool)
-        rewards = np.zeros(r)
-        codes = np.zeros(r, dtype=np.int8)
-        diverged = np.zeros(r, dtype=bool)
-        accepted = np.zeros(r, dtype=bool)
-        margin = np.abs(dist - mm) <= _MARGIN * mm
-        rows = np.flatnonzero(extended)
-        if len(rows):
-            out = self._extend(source[rows], targets[rows], None if noise is None else noise[rows])
-            ends[rows] = self.space.normalize(out.next_states)
-            valid[rows] = np.asarray(out.valid, dtype=bool)
-            rewards[rows] = out.rewards
-            codes[rows] = out.terminal
-            if out.diverged is not None:
-                diverged[rows] = np.asarray(out.diverged, dtype=bool)
-            ok = rows[valid[rows]]
-            if len(ok):
-                # An extension that ends on an existing node (a live node re-extended toward a
-                # sample deep inside a terminal region, say) would add a copy of it.
-                end_dist = self.index.query(ends[ok])[0]
-                accepted[ok] = end_dist >= mm
-                margin[ok] |= np.abs(end_dist - mm) <= _MARGIN * mm
-        spec = _Round(
-            targets=targets,
-            noise=noise,
-            dist=dist,
-            reached=reached,
-            dead=dead,
-            live_dist=live_dist,
-            extended=extended,
-            source=source,
-            ends=ends,
-            valid=valid,
-            rewards=rewards,
-            codes=codes,
-            diverged=diverged,
-            accepted=accepted,
-        )
-        return spec, margin
-
-    def _threats(
-        self, spec: _Round, rows: np.ndarray, nodes: np.ndarray, states: np.ndarray, codes: np.ndarray
-    ) -> np.ndarray:
-        """(len(rows), len(nodes)) whether node-to-be ``nodes[b]`` (a round sample's accepted
-        extension, ending at ``states[b]`` with Terminal code ``codes[b]``) may change the
-        outcome of round sample ``rows[a]``: it comes before it and lies at most as far from
-        its target as its nearest node (or, where that one is terminal, its nearest live node,
-        if itself live), or within min_move of its accepted extension's end."""
-        widen = 1.0 + _MARGIN
-        space = self.space
-        to_target = space.distance(spec.targets[rows][:, None, :], states[None, :, :])
-        before = nodes[None, :] < rows[:, None]
-        near = (to_target <= widen * spec.dist[rows][:, None]) & ~spec.reached[rows][:, None]
-        if not self.skip:
-            live = codes == Terminal.NONE
-            near |= spec.dead[rows][:, None] & live[None, :] & (to_target <= widen * spec.live_dist[rows][:, None])
-        acc = spec.accepted[rows]
-        if acc.any():
-            to_end = space.distance(spec.ends[rows[acc]][:, None, :], states[None, :, :])
-            near[acc] |= to_end < widen * self.min_move
-        return near & before
-
     def round(self, targets: np.ndarray, noise: np.ndarray | None) -> None:
-        """Settle R samples, in order, exactly as the one-at-a-time loop would."""
-        spec, margin = self._speculate(targets, noise)
-        r = len(targets)
-        accepted = spec.accepted.copy()  # what the walk holds true so far: settled, or speculated
-        ends = spec.ends.copy()
-        codes = spec.codes.copy()
-        threats: dict[int, set[int]] = {}
-        if r > 1:
-            nodes = np.flatnonzero(accepted)
-            if len(nodes):
-                hit = self._threats(spec, np.arange(r), nodes, ends[nodes], codes[nodes])
-                for a in np.flatnonzero(hit.any(axis=1)).tolist():
-                    threats[a] = set(nodes[hit[a]].tolist())
-            margin[0] = False  # the first sample meets the tree exactly as the index holds it
-            for a in np.flatnonzero(margin).tolist():
-                threats.setdefault(a, set())
-        else:
-            margin[:] = False
-        todo = sorted(threats)
-        heapq.heapify(todo)
-        done = 0  # samples before this one are settled
-        while todo:
-            j = heapq.heappop(todo)
-            if j < done or not (margin[j] or any(accepted[i] for i in threats[j])):
-                continue
-            self._commit(spec, done, j)
-            outcome = self._settle(spec, j)
-            done = j + 1
-            if outcome is None:
-                if not accepted[j]:
-                    continue
-            elif accepted[j] and np.array_equal(outcome[0], ends[j]):
-                continue
-            for k in threats:
-                threats[k].discard(j)
-            accepted[j] = outcome is not None
-            if outcome is None or j + 1 >= r:
-                continue
-            ends[j], codes[j] = outcome
-            later = np.arange(j + 1, r)
-            hit = self._threats(spec, later, np.array([j]), ends[j : j + 1], codes[j : j + 1])[:, 0]
-            for k in later[hit].tolist():
-                if k not in threats:
-                    threats[k] = set()
-                    heapq.heappush(todo, k)
-                threats[k].add(j)
-        self._commit(spec, done, r)
+        """Settle (R, d) samples, in order, exactly as the one-at-a-time loop settles them.
 
-    def _commit(self, spec: _Round, lo: int, hi: int) -> None:
-        """Samples lo..hi-1 as speculated (none of them is threatened by an accepted node)."""
-        if lo >= hi:
-            return
-        part = slice(lo, hi)
-        self.reached += int(np.count_nonzero(spec.reached[part]))
-        if self.skip:
-            self.skipped += int(np.count_nonzero(spec.dead[part]))
-        extended = spec.extended[part]
-        accepted = spec.accepted[part]
-        self.diverged += int(np.count_nonzero(spec.diverged[part]))
+        The loop meets sample j with the tree T0 that the round started from plus the nodes
+        of the round's samples before j. A round guesses every sample's outcome, first
+        against T0 alone, all in one batch; then settles every sample again against T0 plus
+        the nodes its predecessors' guesses add, simulating again (in one batch) the
+        extensions whose node to extend changed, until no guess changes. The first sample is
+        right from the first pass, and a pass in which a guess changes leaves the first
+        changed one right, so the guesses end as the loop's outcomes. Distances to T0 come
+        from the indexes, those to the round's nodes by brute force; where the two could
+        disagree in the last bits (a distance within a relative 1e-9 of another it is
+        compared with, or of min_move), that sample is settled through the index with its
+        predecessors' nodes in it, as the loop settles it, and the rest of the round starts
+        again from there.
+        """
+        while len(targets):
+            rest = self._round(targets, noise)
+            targets = targets[rest:]
+            noise = None if noise is None else noise[rest:]
+
+    def _round(self, targets: np.ndarray, noise: np.ndarray | None) -> int:
+        """One pass of ``round``; the number of samples it settled (all of them, unless unsure)."""
+        self.flush()
+        r, mm, space = len(targets), self.min_move, self.space
+        d0, near0 = self.index.query(targets)
+        code0 = self.terminal[near0]
+        # T0's nearest live node, asked of the live index only where the nearest node is terminal.
+        l_dist0 = np.full(r, np.nan)
+        l_node0 = np.zeros(r, dtype=np.int64)
+        g = _Guess(r, space.dim)
+        first = 0  # the guesses before this sample are right
+        while first < r:
+            rows = np.arange(first, r)
+            m = len(rows)
+            tq = targets[first:]
+            old_ends, old_codes, old_accepted = g.ends.copy(), g.codes.copy(), g.accepted.copy()
+            old_status = g.status[first:].copy()
+            prior = np.flatnonzero(old_accepted)
+            # The nearest node: T0's, or an accepted guess before the sample. Only samples with
+            # some other accepted guess about as near as T0's node are compared one by one.
+            dist, code = d0[first:].copy(), code0[first:].copy()
+            which = np.full(m, -1)
+            unsure = np.zeros(m, dtype=bool)
+            others = np.full(m, np.inf)  # to the nearest accepted guess other than the sample's own
+            if len(prior):
+                d2, i2 = nearest(old_ends[prior], tq, space.period, k=2)
+                own = prior[np.maximum(i2[:, 0], 0)] == rows
+                others = np.where(own, d2[:, 1], d2[:, 0])
+                sus = np.flatnonzero(others <= dist * (1 + 4 * _MARGIN))
+                if len(sus):
+                    to_nodes = self._to_guesses(tq[sus], rows[sus], old_ends, prior)
+                    k = to_nodes.argmin(axis=1)
+                    d_round = to_nodes[np.arange(len(sus)), k]
+                    unsure[sus] |= np.abs(d_round - dist[sus]) <= _MARGIN * dist[sus]
+                    closer = d_round < dist[sus]
+                    which[sus] = np.where(closer, prior[k], -1)
+                    code[sus] = np.where(closer, old_codes[prior[k]], code[sus])
+                    dist[sus] = np.where(closer, d_round, dist[sus])
+            reached = dist < mm
+            unsure |= np.abs(dist - mm) <= _MARGIN * mm
+            dead = ~reached & (code != Terminal.NONE)
+            src_row = which
+            src_node = np.where(which < 0, near0[first:], 0)
+            if self.skip:
+                status = np.where(reached, _REACHED, np.where(dead, _SKIPPED, _EXTENDED))
+            else:
+                status = np.where(reached, _REACHED, _EXTENDED)
+                dd = np.flatnonzero(dead)
+                if len(dd):  # the nearest live node instead: T0's, or a live accepted guess
+                    assert self.live_index is not None
+                    need = first + dd[np.isnan(l_dist0[first + dd])]
+                    if len(need):
+                        l_dist0[need], hits = self.live_index.query(targets[need])
+                        l_node0[need] = self.live_node[hits]
+                    l_dist, l_row = l_dist0[first + dd], np.full(len(dd), -1)
+                    live_prior = prior[old_codes[prior] == Terminal.NONE]
+                    if len(live_prior):
+                        to_live = self._to_guesses(tq[dd], rows[dd], old_ends, live_prior)
+                        kk = to_live.argmin(axis=1)
+                        dr = to_live[np.arange(len(dd)), kk]
+                        unsure[dd] |= np.abs(dr - l_dist) <= _MARGIN * l_dist
+                        l_row = np.where(dr < l_dist, live_prior[kk], -1)
+                    src_row[dd] = l_row
+                    src_node[dd] = np.where(l_row < 0, l_node0[first + dd], 0)
+            extended = status == _EXTENDED
+            src_state = np.where((src_row >= 0)[:, None], old_ends[np.maximum(src_row, 0)], self.states[src_node])
+            src_state[~extended] = np.nan
+            redo = extended & ((old_status != _EXTENDED) | np.any(src_state != g.src_state[first:], axis=1))
+            if redo.any():
+                g.simulate(self, first + np.flatnonzero(redo), src_state[redo], targets, noise, d0)
+            # An extension that ends on a node (T0's, or an earlier accepted guess) adds nothing.
+            ok = extended & g.valid[first:]
+            accepted = ok & (g.end_dist[first:] >= mm)
+            unsure |= ok & (np.abs(g.end_dist[first:] - mm) <= _MARGIN * mm)
+            cand = np.flatnonzero(accepted)
+            if len(prior) and len(cand):
+                # A guess within min_move of the end lies within |end - target| + min_move of the target.
+                reach = space.distance(g.ends[first + cand], tq[cand]) + mm * (1 + 4 * _MARGIN)
+                cand = cand[others[cand] <= reach]
+                if len(cand):
+                    closest = self._to_guesses(g.ends[first + cand], rows[cand], old_ends, prior).min(axis=1)
+                    accepted[cand] = closest >= mm
+                    unsure[cand] |= np.abs(closest - mm) <= _MARGIN * mm
+            g.status[first:], g.src_row[first:], g.src_node[first:] = status, src_row, src_node
+            g.src_state[first:], g.accepted[first:], g.unsure[first:] = src_state, accepted, unsure
+            changed = (status != old_status) | (accepted != old_accepted[first:]) | redo
+            if not changed.any():
+                break
+            first += int(np.argmax(changed)) + 1
+        g.unsure[0] = False  # the first sample meets the tree exactly as the index holds it
+        if not g.unsure.any():
+            self._commit(g, r)
+            return r
+        u = int(np.argmax(g.unsure))
+        self._commit(g, u)
+        self._settle(g, u, targets[u], None if noise is None else noise[u])
+        return u + 1
+
+    def _to_guesses(self, points: np.ndarray, rows: np.ndarray, ends: np.ndarray, guesses: np.ndarray) -> np.ndarray:
+        """(len(points), len(guesses)) distances from points of round samples ``rows`` to the
+        ends of accepted guesses; inf where the guess does not come before the sample."""
+        to = self.space.distance(points[:, None, :], ends[guesses][None, :, :])
+        return np.where(guesses[None, :] < rows[:, None], to, np.inf)
+
+    def _commit(self, g: _Guess, hi: int) -> None:
+        """The guesses of the round's first ``hi`` samples, which are right, into the tree."""
+        status, accepted = g.status[:hi], g.accepted[:hi]
+        self.reached += int(np.count_nonzero(status == _REACHED))
+        self.skipped += int(np.count_nonzero(status == _SKIPPED))
+        extended = status == _EXTENDED
+        self.diverged += int(np.count_nonzero(g.diverged[:hi] & extended))
         self.failed += int(np.count_nonzero(extended & ~accepted))
-        rows = lo + np.flatnonzero(accepted)
-        self._append(spec.ends[rows], spec.source[rows], spec.rewards[rows], spec.codes[rows])
+        rows = np.flatnonzero(accepted)
+        ids = np.full(hi, -1, dtype=np.int64)
+        ids[rows] = self.n + np.arange(len(rows))
+        src_row = g.src_row[rows]
+        parents = np.where(src_row >= 0, ids[np.maximum(src_row, 0)], g.src_node[rows])
+        self._append(g.ends[rows], parents, g.rewards[rows], g.codes[rows])
 
-    def _settle(self, spec: _Round, j: int) -> tuple[np.ndarray, int] | None:
-        """Sample j through the index with every earlier node in it (the one-at-a-time loop's
-        step); (end, code) if it added a node."""
+    def _settle(self, g: _Guess, j: int, target: np.ndarray, noise: np.ndarray | None) -> None:
+        """Sample j of the round through the index, with every earlier node in it: the
+        one-at-a-time loop's step (the guess's extension is used if it extended the same state)."""
         self.flush()
         mm = self.min_move
-        target = spec.targets[j : j + 1]
-        dist, near = self.index.query(target)
+        dist, near = self.index.query(target[None])
         if dist[0] < mm:
             self.reached += 1
-            return None
+            return
         source = int(near[0])
         if self.terminal[source] != Terminal.NONE:
             if self.skip:
                 self.skipped += 1
-                return None
+                return
             assert self.live_index is not None
-            source = int(self.live_node[self.live_index.query(target)[1][0]])
-        if spec.extended[j] and source == spec.source[j]:
-            end, valid, reward, code = spec.ends[j], bool(spec.valid[j]), spec.rewards[j], int(spec.codes[j])
-            diverged = bool(spec.diverged[j])
+            source = int(self.live_node[self.live_index.query(target[None])[1][0]])
+        if g.status[j] == _EXTENDED and np.array_equal(self.states[source], g.src_state[j]):
+            end, valid, reward, code, diverged = g.ends[j], g.valid[j], g.rewards[j], g.codes[j], g.diverged[j]
         else:
-            noise = None if spec.noise is None else spec.noise[j : j + 1]
-            out = self._extend(np.array([source]), target, noise)
-            self.redone += 1
+            out = self._extend(self.states[source : source + 1], target[None], None if noise is None else noise[None])
             end = self.space.normalize(out.next_states)[0]
             valid, reward, code = bool(out.valid[0]), float(out.rewards[0]), int(out.terminal[0])
             diverged = out.diverged is not None and bool(out.diverged[0])
         self.diverged += int(diverged)
         if not valid or self.index.query(end[None])[0][0] < mm:
             self.failed += 1
-            return None
+            return
         self._append(end[None], np.array([source]), np.array([reward]), np.array([code], dtype=np.int8))
-        return end, code
+
+
+_REACHED, _SKIPPED, _EXTENDED = 0, 1, 2
+
+
+class _Guess:
+    """The guessed outcome of each sample of a round (see ``_Growth.round``); (R,) arrays."""
+
+    def __init__(self, r: int, dim: int) -> None:
+        self.status = np.full(r, -1, dtype=np.int8)  # _REACHED, _SKIPPED or _EXTENDED
+        self.src_row = np.full(r, -1, dtype=np.int64)  # the round sample whose node it extends, or -1
+        self.src_node = np.zeros(r, dtype=np.int64)  # else the tree node it extends
+        self.src_state = np.full((r, dim), np.nan)  # the state extended (NaN: none)
+        self.ends = np.zeros((r, dim))
+        self.valid = np.zeros(r, dtype=bool)
+        self.rewards = np.zeros(r)
+        self.codes = np.zeros(r, dtype=np.int8)
+        self.diverged = np.zeros(r, dtype=bool)
+        self.end_dist = np.full(r, np.inf)  # from the end to the nearest node of T0
+        self.accepted = np.zeros(r, dtype=bool)
+        self.unsure = np.zeros(r, dtype=bool)  # needs the index (see round)
+
+    def simulate(
+        self,
+        growth: _Growth,
+        rows: np.ndarray,
+        sources: np.ndarray,
+        targets: np.ndarray,
+        noise: np.ndarray | None,
+        t0_dist: np.ndarray,
+    ) -> None:
+        """Extend ``sources`` (len(rows), d) toward the targets of ``rows``, in one batch.
+
+        ``t0_dist`` (R,): each target's distance to the nearest node of T0. An end closer to
+        its target than that by more than min_move has no node of T0 within min_move.
+        """
+        out = growth._extend(sources, targets[rows], None if noise is None else noise[rows])
+        self.ends[rows] = growth.space.normalize(out.next_states)
+        self.valid[rows] = np.asarray(out.valid, dtype=bool)
+        self.rewards[rows] = out.rewards
+        self.codes[rows] = out.terminal
+        self.diverged[rows] = False if out.diverged is None else np.asarray(out.diverged, dtype=bool)
+        self.end_dist[rows] = np.inf
+        ok = rows[self.valid[rows]]
+        if len(ok):
+            mm = growth.min_move
+            gap = growth.space.distance(self.ends[ok], targets[ok]) + mm * (1 + 4 * _MARGIN)
+            ok = ok[gap >= t0_dist[ok] * (1 - 4 * _MARGIN)]
+        if len(ok):
+            self.end_dist[ok] = growth.index.query(self.ends[ok])[0]
