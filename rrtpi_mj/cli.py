@@ -112,9 +112,9 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
     group.add_argument(
         "--batch",
         type=_batch,
-        default=1,
-        help="extensions per tree-growing round; 1 is exactly Algorithm 2 (default 1); auto grows "
-        "the round with the tree (len(tree) // 32, at most 256)",
+        default="auto",
+        help="extensions per tree-growing round, a speed knob: every batch grows the tree of "
+        "Algorithm 2 (batch 1); auto (the default) grows the round with the tree (len(tree) // 32, at most 256)",
     )
     group.add_argument(
         "--tolerance",
@@ -289,8 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument(
             "--batch",
             type=_batch,
-            default=1,
-            help="extensions per RRST round; 1 is exactly Algorithm 2 (default 1); auto: len(tree) // 32",
+            default="auto",
+            help="extensions per RRST round, a speed knob (every batch grows Algorithm 2's tree); "
+            "default auto: len(tree) // 32",
         )
         sub.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray")
         sub.add_argument(
@@ -317,7 +318,6 @@ def _experiment(args: argparse.Namespace) -> int:
         cls.preset(preset, controller=controller, **({"noise_std": noise} if noise else {}))
     noise_part = "-noise" + "_".join(f"{x:g}" for x in levels) if levels != (0.0,) else ""
     suffix = ("" if robot == "puddle" else f"{robot}-{preset}-") + controller + noise_part
-    suffix += f"-batch{args.batch}" if args.batch != 1 else ""
     where = "paper preset" if (robot, preset) == ("puddle", "paper") else f"{robot} {preset} preset"
     noise_title = f", setpoint noise {', '.join(f'{x:g}' for x in levels)}" if levels != (0.0,) else ""
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -340,7 +340,6 @@ def _experiment(args: argparse.Namespace) -> int:
             batch=args.batch,
         )
         title = f"Reproduction, {where}, {controller} controller{noise_title}, {args.runs} runs"
-        title += f", batch {args.batch}" if args.batch != 1 else ""
         if args.total != 15000:
             suffix += f"-total{args.total}"
         if methods != ["rrtpi"]:

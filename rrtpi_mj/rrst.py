@@ -151,7 +151,7 @@ def construct_rrst(
     rng: np.random.Generator,
     *,
     terminal_nearest: str = "live",
-    batch: int | str = 1,
+    batch: int | str = "auto",
     max_draws: int | None = None,
     progress: Progress | None = None,
     rewire: bool = False,
@@ -160,15 +160,20 @@ def construct_rrst(
 ) -> tuple[Tree, RRSTStats]:
     """Grow a tree of ``samples`` new nodes from ``domain.start``, sampling targets from g.
 
-    Each round draws ``batch`` samples from g, finds each one's nearest node through a
-    growing k-d tree, and extends those nodes toward their samples with the domain's local
-    controller (``domain.extend``, which also gives the reward). Successful extensions become
-    nodes; terminal nodes are never extended. ``batch=1`` is exactly Algorithm 2; with a larger
-    batch the nearest nodes of one round are found before that round's nodes are added, so the
-    tree's frontier advances at most one step per round: a fixed batch B makes a young tree
-    bushy (B = 64 on 3000 nodes: depth 48 instead of 165, and no path to the goal).
-    ``batch="auto"`` grows the round with the tree, ``len(tree) // 32`` (1 while the tree has
-    under 64 nodes, at most 256): a round then adds about 3 % of the tree.
+    Algorithm 2 takes one sample at a time: it finds the sample's nearest node through a
+    growing k-d tree and extends that node toward it with the domain's local controller
+    (``domain.extend``, which also gives the reward); a successful extension becomes a node;
+    terminal nodes are never extended. This function grows exactly that tree, whatever
+    ``batch``: the same nodes, parents, rewards and terminal codes in the same order, and the
+    same counters. ``batch`` only sets how many samples a round settles together: the round
+    guesses every outcome against the tree as the round found it, with one ``domain.extend``
+    call, and settles again (again in batches) the samples whose nearest node turns out to
+    be one of the round's own new nodes (see ``_Growth.round``; ``RRSTStats.redone_extensions``
+    counts the extensions simulated twice). ``batch="auto"`` (the default) grows the round
+    with the tree, ``len(tree) // 32`` (1 while the tree has under 64 nodes, at most 256),
+    where the re-simulated extensions stay a few per cent. The i-th sample of g, and any
+    transition noise of its extension (a domain's ``noise_dim`` standard normals, drawn per
+    sample from a stream seeded once from ``rng``), do not depend on the rounds.
 
     A sample that a node already lies on (within ``domain.min_move``) is dropped without an
     extension. A sample whose nearest node is terminal is given to the nearest live node
@@ -190,7 +195,7 @@ def construct_rrst(
         samples: nodes to add, >= 1.
         rng: the randomness of sampling and of the transitions.
         terminal_nearest: "live" or "skip".
-        batch: extensions per round, >= 1, or "auto" (see above).
+        batch: samples per round, >= 1, or "auto" (see above): speed only, never the tree.
         max_draws: give up after this many samples (default 100 per node plus 10000).
         progress: called as progress(nodes_added, samples) now and then.
         rewire: RRST* connections (see above).

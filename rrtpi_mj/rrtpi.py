@@ -238,8 +238,9 @@ class RRTPI:
         mask_terminal: V(s') = 0 at terminal s' (False: the paper code's unmasked targets).
         warm_start: start each FPE from the previous iteration's V (the first from 0).
         terminal_nearest: "live" (default) or "skip" (the paper's code); see ``construct_rrst``.
-        batch: extensions per ConstructRRST round (1 = exactly Algorithm 2), or "auto" (a
-            round of len(tree) // 32; see ``construct_rrst``).
+        batch: extensions per ConstructRRST round, or "auto" (the default: a round of
+            len(tree) // 32); a speed knob only, every batch grows the tree of Algorithm 2
+            (batch 1; see ``construct_rrst``).
         best: the default best-leaf rule of the Result (see BEST_LEAF_RULES).
         bias: grow each tree from g ~ V (True, RRTPI) or from the uniform g every
             iteration (False: a baseline that asks whether the V bias is what helps).
@@ -267,7 +268,7 @@ class RRTPI:
         mask_terminal: bool = True,
         warm_start: bool = True,
         terminal_nearest: str = "live",
-        batch: int | str = 1,
+        batch: int | str = "auto",
         best: str = "value",
         bias: bool = True,
         rewire: bool = False,

@@ -177,14 +177,18 @@ def test_auto_batch_grows_with_the_tree():
             check_batch(bad)
 
 
-def test_a_fixed_batch_makes_a_bushy_tree_and_auto_does_not():
-    """The frontier advances at most one step per round: with B = 64 a 3000-node tree is shallow."""
+def test_batch_is_a_speed_knob_even_on_a_young_tree():
+    """Uniform samples far from a young tree, where a round's samples mostly have one of the
+    round's own new nodes as nearest: every batch still grows batch 1's tree (deep, as
+    Algorithm 2's), with the same counters."""
     world = PuddleWorld(start=(50, 50), puddles=[], goal=Box((99.9, 99.9), (100, 100)), controller="kinematic")
     uniform = lambda n, rng: world.space.sample_uniform(n, rng)  # noqa: E731
-    depth, drawn = {}, {}
+    trees = {}
     for batch in (1, 64, "auto"):
-        tree, stats = construct_rrst(world, uniform, 3000, np.random.default_rng(0), batch=batch)
-        depth[batch], drawn[batch] = int(tree.depths().max()), stats.samples_drawn
-    rounds_64 = -(-drawn[64] // 64)  # every round but the last draws 64 samples
-    assert depth[64] <= rounds_64 < 3000 // 64 + 5, "one step of depth per round at most"
-    assert depth["auto"] > 1.5 * depth[64] and depth["auto"] > 0.6 * depth[1], depth
+        trees[batch] = construct_rrst(world, uniform, 3000, np.random.default_rng(0), batch=batch)
+    for batch in (64, "auto"):
+        np.testing.assert_array_equal(trees[batch][0].states, trees[1][0].states)
+        np.testing.assert_array_equal(trees[batch][0].parents, trees[1][0].parents)
+        assert trees[batch][1][:4] == trees[1][1][:4]
+    # Not the bushy tree of a frontier that advances one step per round (depth 47 here).
+    assert trees[64][0].depths().max() == trees[1][0].depths().max() > 80
