@@ -399,9 +399,7 @@ class Robot(Domain):
         ``min_move``. Next states within the slack are clipped back in.
         """
         states = np.asarray(states, dtype=float)
-        path = self.controller.move(
-            states, np.asarray(targets, dtype=float), rng, *(() if noise is None else (noise,))
-        )
+        path = self.controller.move(states, np.asarray(targets, dtype=float), rng, *(() if noise is None else (noise,)))
         # A diverged simulation (the controllers return NaN for it) is refused and counted;
         # its row is replaced by a motion that stays at its start, so nothing below sees NaN.
         diverged = ~np.all(np.isfinite(path), axis=(1, 2))
