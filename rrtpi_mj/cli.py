@@ -114,7 +114,7 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
         type=_batch,
         default="auto",
         help="extensions per tree-growing round, a speed knob: every batch grows the tree of "
-        "Algorithm 2 (batch 1); auto (the default) grows the round with the tree (len(tree) // 32, at most 256)",
+        "Algorithm 2 (batch 1); auto (the default) grows the round with the tree (len(tree) // 16, at most 512)",
     )
     group.add_argument(
         "--tolerance",
@@ -291,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
             type=_batch,
             default="auto",
             help="extensions per RRST round, a speed knob (every batch grows Algorithm 2's tree); "
-            "default auto: len(tree) // 32",
+            "default auto: len(tree) // 16",
         )
         sub.add_argument("--backend", choices=("local", "ray"), default="local", help="local process pool or Ray")
         sub.add_argument(

@@ -124,8 +124,8 @@ class RRSTStats(NamedTuple):
 
 
 #: batch="auto": a round extends len(tree) // AUTO_BATCH_DIVISOR nodes, at most AUTO_BATCH_MAX
-AUTO_BATCH_DIVISOR = 32
-AUTO_BATCH_MAX = 256
+AUTO_BATCH_DIVISOR = 16
+AUTO_BATCH_MAX = 512
 
 
 def check_batch(batch: int | str) -> int | str:
@@ -170,8 +170,9 @@ def construct_rrst(
     call, and settles again (again in batches) the samples whose nearest node turns out to
     be one of the round's own new nodes (see ``_Growth.round``; ``RRSTStats.redone_extensions``
     counts the extensions simulated twice). ``batch="auto"`` (the default) grows the round
-    with the tree, ``len(tree) // 32`` (1 while the tree has under 64 nodes, at most 256),
-    where the re-simulated extensions stay a few per cent. The i-th sample of g, and any
+    with the tree, ``len(tree) // 16`` (1 while the tree has under 32 nodes, at most 512),
+    where the re-simulated extensions stay around ten per cent (more in a young tree fed far
+    samples, as a uniform g; fewer as it fills the space). The i-th sample of g, and any
     transition noise of its extension (a domain's ``noise_dim`` standard normals, drawn per
     sample from a stream seeded once from ``rng``), do not depend on the rounds.
 
@@ -423,6 +424,9 @@ class _Growth:
         again from there.
         """
         while len(targets):
+            if len(targets) == 1:  # nothing to guess
+                self._settle(None, 0, targets[0], None if noise is None else noise[0])
+                return
             rest = self._round(targets, noise)
             targets = targets[rest:]
             noise = None if noise is None else noise[rest:]
@@ -546,7 +550,7 @@ class _Growth:
         parents = np.where(src_row >= 0, ids[np.maximum(src_row, 0)], g.src_node[rows])
         self._append(g.ends[rows], parents, g.rewards[rows], g.codes[rows])
 
-    def _settle(self, g: _Guess, j: int, target: np.ndarray, noise: np.ndarray | None) -> None:
+    def _settle(self, g: _Guess | None, j: int, target: np.ndarray, noise: np.ndarray | None) -> None:
         """Sample j of the round through the index, with every earlier node in it: the
         one-at-a-time loop's step (the guess's extension is used if it extended the same state)."""
         self.flush()
@@ -562,7 +566,7 @@ class _Growth:
                 return
             assert self.live_index is not None
             source = int(self.live_node[self.live_index.query(target[None])[1][0]])
-        if g.status[j] == _EXTENDED and np.array_equal(self.states[source], g.src_state[j]):
+        if g is not None and g.status[j] == _EXTENDED and np.array_equal(self.states[source], g.src_state[j]):
             end, valid, reward, code, diverged = g.ends[j], g.valid[j], g.rewards[j], g.codes[j], g.diverged[j]
         else:
             out = self._extend(self.states[source : source + 1], target[None], None if noise is None else noise[None])

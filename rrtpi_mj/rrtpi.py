@@ -239,7 +239,7 @@ class RRTPI:
         warm_start: start each FPE from the previous iteration's V (the first from 0).
         terminal_nearest: "live" (default) or "skip" (the paper's code); see ``construct_rrst``.
         batch: extensions per ConstructRRST round, or "auto" (the default: a round of
-            len(tree) // 32); a speed knob only, every batch grows the tree of Algorithm 2
+            len(tree) // 16); a speed knob only, every batch grows the tree of Algorithm 2
             (batch 1; see ``construct_rrst``).
         best: the default best-leaf rule of the Result (see BEST_LEAF_RULES).
         bias: grow each tree from g ~ V (True, RRTPI) or from the uniform g every

@@ -3,17 +3,21 @@
 
     python scripts/bench.py [--quick] [--skip-reproduction] [--json bench.json]
 
-1. RRST growth, nodes per second: kinematic at 1e3, 1e4, 1e5, 1e6 nodes (batched), plus the
-   exact Algorithm 2 (batch 1) at 1e3 and 1e4; pd (MuJoCo physics) at 15000 nodes on the paper
-   preset, batch 1 and batched. Samples are uniform over the state space (a first iteration).
+1. RRST growth, nodes per second, with construct_rrst's default (batch "auto", which grows
+   exactly the tree of Algorithm 2, batch 1): kinematic at 1e3, 1e4, 1e5 and 1e6 nodes, with
+   the marginal cost per node at each size (the last tenth of the growth); batch 1 itself at
+   1e3 and 1e4 (its trees checked identical to the default's); pd (MuJoCo physics) at 15000
+   nodes, default and batch 1. Samples are uniform over the paper preset (a first iteration).
 2. The physics limit: the same number of extensions with the same 30 substeps as raw
    mujoco.rollout calls with precomputed setpoints on all cores, and nothing else.
 3. OMPL (pip install ".[bench]"): geometric RRT (range 1, the same puddle as validity
-   checker) and control::RRT whose propagator runs the same MuJoCo point mass for the same
-   30 substeps, nodes of tree growth per second (3 s each, a goal they never reach).
+   checker) timed to 1e3, 1e4 and 1e5 nodes, and control::RRT whose propagator runs the same
+   MuJoCo point mass for the same 30 substeps, timed to the pd tree's size (a goal neither
+   ever reaches).
 4. FPE: seconds per iteration against one plain fit of the same regressor on the same data.
-5. The whole reproduction (15 runs of 1 x 15000 and of 5 x 3000, kinematic), wall time, with
-   the exact Algorithm 2 (batch 1) and with batch "auto".
+5. The reproduction: ``rrtpi-mj reproduce --runs 15 --controller kinematic`` (30 runs),
+   wall time, and whether its table matches docs/results/reproduce_kinematic.md (all but
+   the seconds column).
 6. Peak memory (tracemalloc) while growing a 1e6-node tree.
 Ratios against the targets of the performance issue are printed at the end.
 """
@@ -23,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -41,7 +46,7 @@ def uniform_sampler(world):
     return lambda n, rng: world.space.sample_uniform(n, rng)
 
 
-def grow(world, nodes: int, batch: int, seed: int = 0) -> dict:
+def grow(world, nodes: int, batch: int | str = "auto", seed: int = 0, keep: bool = False) -> dict:
     """Grow a tree of ``nodes`` new nodes; the average and the marginal (last tenth) cost per node."""
     marks: list[tuple[int, float]] = []
 
@@ -72,7 +77,13 @@ def grow(world, nodes: int, batch: int, seed: int = 0) -> dict:
         "us_per_node": 1e6 * seconds / nodes,
         "marginal_us_per_node": 1e6 * marginal,
         "draws": stats.samples_drawn,
+        "redone_extensions": stats.redone_extensions,
+        **({"tree": tree} if keep else {}),
     }
+
+
+def same_tree(a, b) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("states", "parents", "rewards", "terminal"))
 
 
 def physics_limit(world, extensions: int, chunk: int = 256) -> dict:
@@ -103,7 +114,30 @@ def physics_limit(world, extensions: int, chunk: int = 256) -> dict:
     }
 
 
-def ompl_geometric(seconds: float) -> dict:
+def _grow_ompl(planner, info, nodes: list[int], time_limit: float) -> list[dict]:
+    """Time an OMPL planner's tree growth to each size in ``nodes``: solve in short slices (the
+    planner keeps its tree between calls), counting vertices between slices (not timed)."""
+    from ompl import base as ob
+
+    out, elapsed, step, count = [], 0.0, 1e-3, 1
+    marks = [(0.0, 1)]
+    for target in sorted(nodes):
+        while count < target and elapsed < time_limit:
+            began = time.perf_counter()
+            planner.solve(ob.timedPlannerTerminationCondition(step))
+            elapsed += time.perf_counter() - began
+            data = ob.PlannerData(info)
+            planner.getPlannerData(data)
+            count = data.numVertices()
+            marks.append((elapsed, count))
+            step = min(2 * step, 0.25)
+        (t0, n0), (t1, n1) = marks[-2], marks[-1]
+        seconds = t0 + (t1 - t0) * (target - n0) / max(n1 - n0, 1)  # linear within the last slice
+        out.append({"nodes": target, "seconds": seconds, "nodes_per_second": target / seconds, "reached": count})
+    return out
+
+
+def ompl_geometric(nodes: list[int], time_limit: float = 30.0) -> list[dict]:
     from ompl import base as ob
     from ompl import geometric as og
 
@@ -121,15 +155,11 @@ def ompl_geometric(seconds: float) -> dict:
     planner.setRange(1.0)
     planner.setGoalBias(0.0)
     setup.setPlanner(planner)
-    began = time.perf_counter()
-    setup.solve(seconds)
-    took = time.perf_counter() - began
-    data = ob.PlannerData(setup.getSpaceInformation())
-    planner.getPlannerData(data)
-    return {"nodes": data.numVertices(), "seconds": took, "nodes_per_second": data.numVertices() / took}
+    setup.setup()
+    return _grow_ompl(planner, setup.getSpaceInformation(), nodes, time_limit)
 
 
-def ompl_control(world, seconds: float) -> dict:
+def ompl_control(world, nodes: int, time_limit: float = 30.0) -> dict:
     import mujoco
     from ompl import base as ob
     from ompl import control as oc
@@ -168,12 +198,8 @@ def ompl_control(world, seconds: float) -> dict:
     planner = oc.RRT(info)
     planner.setGoalBias(0.0)
     setup.setPlanner(planner)
-    began = time.perf_counter()
-    setup.solve(seconds)
-    took = time.perf_counter() - began
-    data = ob.PlannerData(info)
-    planner.getPlannerData(data)
-    return {"nodes": data.numVertices(), "seconds": took, "nodes_per_second": data.numVertices() / took}
+    setup.setup()
+    return _grow_ompl(planner, info, [nodes], time_limit)[0]
 
 
 def fpe_cost(world, nodes: int, iterations: int = 30) -> dict:
@@ -181,7 +207,7 @@ def fpe_cost(world, nodes: int, iterations: int = 30) -> dict:
     data: the targets of FPE's last iteration (a tree fitted to V's real structure)."""
     from rrtpi_mj.fpe import default_regressor, fitted_policy_evaluation
 
-    tree, _ = construct_rrst(world, uniform_sampler(world), nodes, np.random.default_rng(1), batch=256)
+    tree, _ = construct_rrst(world, uniform_sampler(world), nodes, np.random.default_rng(1))
     data = tree.experience()
     started = time.perf_counter()
     result = fitted_policy_evaluation(
@@ -201,30 +227,34 @@ def fpe_cost(world, nodes: int, iterations: int = 30) -> dict:
     }
 
 
-def reproduction(batch: int | str) -> dict:
-    from rrtpi_mj.experiments import reproduce_jobs, run_sweep
-
+def reproduction() -> dict:
+    """``rrtpi-mj reproduce --runs 15 --controller kinematic``, wall time, its table checked
+    against the committed one (every column but the seconds)."""
+    committed = Path(__file__).resolve().parent.parent / "docs" / "results" / "reproduce_kinematic.md"
     with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, "-m", "rrtpi_mj", "reproduce", "--runs", "15", "--controller", "kinematic"]
         started = time.perf_counter()
-        jobs = reproduce_jobs(15, "kinematic", batch=batch)
-        records = run_sweep(jobs, Path(tmp) / "results.jsonl", progress=False)
+        subprocess.run([*command, "--out", tmp], check=True, stdout=subprocess.DEVNULL)
         seconds = time.perf_counter() - started
-    ok = [r for r in records if not r.get("error")]
+        table = _table_rows(Path(tmp) / "summary.md")
     return {
-        "batch": batch,
-        "runs": len(records),
-        "failed": len(records) - len(ok),
+        "command": " ".join(["rrtpi-mj", *command[3:]]),
         "seconds": seconds,
-        "goal_rate": float(np.mean([r["tree_reached_goal"] for r in ok])),
+        "table_matches_committed": committed.exists() and table == _table_rows(committed),
+        "rows": table,
     }
+
+
+def _table_rows(path: Path) -> list[list[str]]:
+    """The rows of a summary table without its last column (seconds per run)."""
+    rows = [line.split("|")[1:-2] for line in path.read_text().splitlines() if line.startswith("| rrtpi")]
+    return [[cell.strip() for cell in row] for row in rows]
 
 
 def peak_memory(nodes: int) -> dict:
     world = PuddleWorld.preset("paper", controller="kinematic")
     tracemalloc.start()
-    tree, _ = construct_rrst(
-        world, uniform_sampler(world), nodes, np.random.default_rng(2), batch=256, max_draws=100 * nodes
-    )
+    tree, _ = construct_rrst(world, uniform_sampler(world), nodes, np.random.default_rng(2), max_draws=100 * nodes)
     current, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     held = sum(a.nbytes for a in (tree.states, tree.parents, tree.rewards, tree.terminal))
@@ -234,29 +264,32 @@ def peak_memory(nodes: int) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes: a fast check of the script")
-    parser.add_argument("--skip-reproduction", action="store_true", help="skip the 2-minute reproduction")
-    parser.add_argument(
-        "--batch",
-        type=lambda t: t if t == "auto" else int(t),
-        default=256,
-        help="the batched runs' batch (default 256)",
-    )
+    parser.add_argument("--skip-reproduction", action="store_true", help="skip the reproduction (30 runs)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
     args = parser.parse_args(argv)
-    sizes = [1000, 10000] if args.quick else [1000, 10000, 100000, 1000000]
+    sizes = [1000, 10000] if args.quick else [1000, 10_000, 100_000, 1_000_000]
     pd_nodes = 2000 if args.quick else 15000
-    out: dict = {"machine": {"cores": os.cpu_count(), "python": sys.version.split()[0]}}
+    out: dict = {
+        "machine": {"cores": os.cpu_count(), "python": sys.version.split()[0], "load_average": os.getloadavg()}
+    }
     kinematic = PuddleWorld.preset("paper", controller="kinematic")
     pd = PuddleWorld.preset("paper", controller="pd")
 
-    print("1. RRST growth", flush=True)
-    out["kinematic"] = [grow(kinematic, n, args.batch) for n in sizes]
-    out["kinematic_exact"] = [grow(kinematic, n, 1) for n in sizes[:2]]
-    out["pd"] = [grow(pd, pd_nodes, 1), grow(pd, pd_nodes, args.batch)]
-    for row in out["kinematic_exact"] + out["kinematic"] + out["pd"]:
+    print("1. RRST growth (construct_rrst's default, batch auto: exactly batch 1's tree)", flush=True)
+    out["kinematic"] = [grow(kinematic, n, keep=n <= 10_000) for n in sizes]
+    out["kinematic_batch1"] = [grow(kinematic, n, 1, keep=True) for n in sizes[:2]]
+    for exact, fast in zip(out["kinematic_batch1"], out["kinematic"], strict=False):
+        exact["identical_to_default"] = same_tree(exact.pop("tree"), fast.pop("tree"))
+    out["pd"] = grow(pd, pd_nodes, keep=True)
+    out["pd_batch1"] = grow(pd, pd_nodes, 1, keep=True)
+    out["pd_batch1"]["identical_to_default"] = same_tree(out["pd_batch1"].pop("tree"), out["pd"].pop("tree"))
+    rows = [*out["kinematic"], *out["kinematic_batch1"], out["pd"], out["pd_batch1"]]
+    for row, name in zip(rows, ["kinematic"] * (len(rows) - 2) + ["pd", "pd"], strict=True):
+        same = "" if "identical_to_default" not in row else f", tree identical: {row['identical_to_default']}"
         print(
-            f"   {row['nodes']:>8} nodes, batch {row['batch']:>4}: {row['nodes_per_second']:>9.0f} nodes/s "
-            f"({row['us_per_node']:.1f} us/node, marginal {row['marginal_us_per_node']:.1f})",
+            f"   {name:>9} {row['nodes']:>8} nodes, batch {row['batch']!s:>4}: {row['nodes_per_second']:>9.0f} "
+            f"nodes/s ({row['us_per_node']:.1f} us/node, marginal {row['marginal_us_per_node']:.1f}, "
+            f"redone {row['redone_extensions']}){same}",
             flush=True,
         )
     print("2. physics limit", flush=True)
@@ -267,11 +300,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("3. OMPL", flush=True)
     try:
-        out["ompl_geometric"] = ompl_geometric(1.0 if args.quick else 3.0)
-        out["ompl_control"] = ompl_control(pd, 1.0 if args.quick else 3.0)
+        out["ompl_geometric"] = ompl_geometric([n for n in sizes if n <= 100_000])
+        out["ompl_control"] = ompl_control(pd, pd_nodes)
+        for row in out["ompl_geometric"]:
+            print(f"   geometric RRT to {row['nodes']:>7} nodes: {row['nodes_per_second']:.0f} nodes/s")
         print(
-            f"   geometric RRT {out['ompl_geometric']['nodes_per_second']:.0f} nodes/s, "
-            f"control::RRT {out['ompl_control']['nodes_per_second']:.0f} nodes/s"
+            f"   control::RRT to {out['ompl_control']['nodes']} nodes: "
+            f"{out['ompl_control']['nodes_per_second']:.0f} nodes/s"
         )
     except ImportError:
         print('   OMPL is not installed: pip install ".[bench]"')
@@ -283,45 +318,47 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not args.skip_reproduction and not args.quick:
         print("5. the reproduction (15 + 15 runs, kinematic)", flush=True)
-        out["reproduction"] = [reproduction(1), reproduction("auto")]
-        for row in out["reproduction"]:
-            print(
-                f"   batch {row['batch']}: {row['seconds']:.1f} s for {row['runs']} runs "
-                f"({row['failed']} failed; tree path in the goal on {row['goal_rate']:.0%})"
-            )
+        out["reproduction"] = reproduction()
+        print(
+            f"   {out['reproduction']['command']}: {out['reproduction']['seconds']:.1f} s; table as committed: "
+            f"{out['reproduction']['table_matches_committed']}"
+        )
     print("6. memory", flush=True)
     out["memory"] = peak_memory(sizes[-1])
     print(
         f"   {out['memory']['nodes']} nodes: peak {out['memory']['peak_mb']:.1f} MB while growing, "
         f"tree arrays {out['memory']['tree_arrays_mb']:.1f} MB"
     )
+    out["machine"]["load_average_after"] = os.getloadavg()
 
-    pd_batched = out["pd"][1]["nodes_per_second"]
     kin = {row["nodes"]: row for row in out["kinematic"]}
-    largest, smallest = max(kin), min(kin)
-    targets = {
-        "pd growth / physics limit (>= 0.70)": pd_batched / out["physics"]["extensions_per_second"],
-        # Marginal costs (the last tenth of the growth): the average of a small tree is
-        # inflated by start-up costs, which would flatter the ratio.
-        f"marginal cost per node at {largest:.0e} / at {smallest:.0e} nodes (<= 2)": kin[largest][
-            "marginal_us_per_node"
-        ]
-        / kin[smallest]["marginal_us_per_node"],
-        "peak MB of the largest tree (< 200)": out["memory"]["peak_mb"],
-    }
-    if 10000 in kin and largest > 10000:
-        targets[f"marginal cost per node at {largest:.0e} / at 1e+04 nodes"] = (
-            kin[largest]["marginal_us_per_node"] / kin[10000]["marginal_us_per_node"]
-        )
-    if "ompl_control" in out:
-        targets["pd growth / OMPL control::RRT (>= 2.5)"] = pd_batched / out["ompl_control"]["nodes_per_second"]
-        for n in sorted(kin):
-            targets[f"kinematic growth at {n:.0e} nodes / OMPL geometric RRT (>= 1)"] = (
-                kin[n]["nodes_per_second"] / out["ompl_geometric"]["nodes_per_second"]
+    targets: dict[str, float] = {}
+    if "ompl_geometric" in out:
+        for row in out["ompl_geometric"]:
+            n = row["nodes"]
+            targets[f"kinematic growth at {n:.0e} nodes / OMPL geometric RRT (>= 1.0)"] = (
+                kin[n]["nodes_per_second"] / row["nodes_per_second"]
             )
+        targets["pd growth / OMPL control::RRT (>= 2.5)"] = (
+            out["pd"]["nodes_per_second"] / out["ompl_control"]["nodes_per_second"]
+        )
+    targets["pd growth / physics limit (>= 0.70)"] = (
+        out["pd"]["nodes_per_second"] / out["physics"]["extensions_per_second"]
+    )
+    # Marginal costs (the last tenth of the growth): a small tree's average is inflated by
+    # start-up costs, which would flatter the ratio.
+    for n in sorted(kin):
+        if n > 10_000 and 10_000 in kin:
+            targets[f"marginal cost per node at {n:.0e} / at 1e+04 (<= 2)"] = (
+                kin[n]["marginal_us_per_node"] / kin[10_000]["marginal_us_per_node"]
+            )
+    targets["default growth / batch 1, kinematic at 1e+04"] = (
+        kin[sizes[1]]["nodes_per_second"] / out["kinematic_batch1"][1]["nodes_per_second"]
+    )
+    targets["default growth / batch 1, pd"] = out["pd"]["nodes_per_second"] / out["pd_batch1"]["nodes_per_second"]
     if "reproduction" in out:
-        targets["reproduction seconds, batch 1 (< 60)"] = out["reproduction"][0]["seconds"]
-        targets["reproduction seconds, batch auto (< 60)"] = out["reproduction"][1]["seconds"]
+        targets["reproduction wall seconds (< 30)"] = out["reproduction"]["seconds"]
+    targets["peak MB of the 1e6-node tree (< 200)"] = out["memory"]["peak_mb"]
     out["targets"] = targets
     print("\ntargets")
     for name, value in targets.items():

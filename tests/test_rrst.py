@@ -170,7 +170,7 @@ def test_stall_raises_clear_error():
 def test_auto_batch_grows_with_the_tree():
     from rrtpi_mj.rrst import check_batch, round_size
 
-    assert [round_size("auto", n) for n in (1, 63, 64, 6400, 10**6)] == [1, 1, 2, 200, 256]
+    assert [round_size("auto", n) for n in (1, 31, 32, 6400, 10**6)] == [1, 1, 2, 400, 512]
     assert round_size(7, 10**6) == 7
     for bad in ("big", 0, -1, 1.5):
         with pytest.raises(ConfigurationError, match="batch"):

@@ -299,10 +299,14 @@ class Robot(Domain):
 
     def reward_of(self, codes: np.ndarray) -> np.ndarray:
         """(B,) the reward of reaching states of these Terminal codes."""
-        rewards = np.full(len(codes), self.step_reward)
-        rewards[codes == _GOAL] = self.goal_reward
-        rewards[codes == _HAZARD] = self.hazard_reward
-        return rewards
+        return self._reward_table[np.asarray(codes, dtype=np.intp)]
+
+    @functools.cached_property
+    def _reward_table(self) -> np.ndarray:
+        """(3,) the reward of each Terminal code (NONE, GOAL, HAZARD)."""
+        table = np.full(max(_GOAL, _HAZARD) + 1, float(self.step_reward))
+        table[_GOAL], table[_HAZARD] = self.goal_reward, self.hazard_reward
+        return table
 
     def stop_at_regions(self, path: np.ndarray) -> Stop:
         """Where each motion ends: its first entry into a region, or its last state.
