@@ -2,7 +2,7 @@
 """Benchmark GrowingKDTree: seconds per node (one query + one insert, as ConstructRRST does)
 at growing tree sizes, against a brute-force scan. A benchmark, not a test.
 
-    python scripts/bench_nearest.py [--sizes 1000 10000 100000 1000000] [--batch 1]
+    python scripts/bench_nearest.py [--sizes 1000 10000 100000 1000000] [--batch 512]
 """
 
 from __future__ import annotations
@@ -43,7 +43,9 @@ def per_node_seconds(n: int, batch: int, window: int, rng: np.random.Generator) 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000, 1_000_000])
-    parser.add_argument("--batch", type=int, default=1, help="queries per call (1 = ConstructRRST's default)")
+    parser.add_argument(
+        "--batch", type=int, default=512, help="queries per call (default 512, ConstructRRST's largest auto round)"
+    )
     parser.add_argument("--window", type=int, default=20_000, help="timed nodes per size")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()

@@ -225,3 +225,22 @@ def test_invalid_arguments(kwargs, match):
     dim = kwargs.pop("dim")
     with pytest.raises(ConfigurationError, match=match):
         GrowingKDTree(dim, **kwargs)
+
+
+@pytest.mark.parametrize("period", [None, [2 * math.pi, np.inf]])
+def test_large_queries_search_the_buffer_through_its_own_tree(period):
+    """Queries of many points search a large buffer through a k-d tree built for it; it must
+    follow every insertion (a query after an add sees the new points)."""
+    rng = np.random.default_rng(7)
+    low, high = np.array([-math.pi, -1.0]), np.array([math.pi, 1.0])
+    tree = GrowingKDTree(2, period=None if period is None else np.array(period), buffer_size=2000)
+    inserted = np.empty((0, 2))
+    for chunk in (700, 300, 1, 999, 5):  # the buffer fills and becomes a level once
+        points = rng.uniform(low, high, size=(chunk, 2))
+        tree.add(points)
+        inserted = np.vstack([inserted, points])
+        for n_q in (1, 200):  # brute force, and the buffer's own tree (200 x buffer > 8192)
+            queries = rng.uniform(low, high, size=(n_q, 2))
+            queries = np.vstack([queries, points[:3]])  # the newest points, at distance 0
+            check_against_brute(tree, inserted, queries, period)
+    assert tree.n_levels == 1
