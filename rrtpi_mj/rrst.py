@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from rrtpi_mj.domains.base import Domain, Terminal, Transition
 from rrtpi_mj.errors import ConfigurationError, RRSTStalledError
@@ -223,8 +224,15 @@ def construct_rrst(
     # pykdtree parallelises every query with OpenMP. For the one-to-few-point queries of this
     # loop that costs more than it gains, and on a loaded machine the threads' barrier waits
     # made a query take 1 ms instead of 7 us (measured): query on one thread.
-    with threadpool_limits(limits=1, user_api="openmp"):
+    with _threadpools().limit(limits=1, user_api="openmp"):
         return _grow(domain, sampler, samples, rng, options, progress)
+
+
+@functools.cache
+def _threadpools() -> ThreadpoolController:
+    """The process's thread pools, found once: threadpool_limits scans every loaded library
+    on each call, 1 to 60 ms (measured), more than growing a small tree."""
+    return ThreadpoolController()
 
 
 class _Options(NamedTuple):

@@ -46,47 +46,65 @@ def uniform_sampler(world):
     return lambda n, rng: world.space.sample_uniform(n, rng)
 
 
-def grow(world, nodes: int, batch: int | str = "auto", seed: int = 0, keep: bool = False) -> dict:
-    """Grow a tree of ``nodes`` new nodes; the average and the marginal (last tenth) cost per node."""
-    marks: list[tuple[int, float]] = []
+def grow(world, nodes: int, batch: int | str = "auto", seed: int = 0, keep: bool = False, repeats: int = 1) -> dict:
+    """Grow a tree of ``nodes`` new nodes, the fastest of ``repeats`` tries (the same tree each
+    time); the average and the marginal (last tenth) cost per node, in wall and CPU time."""
+    best: dict | None = None
+    for _ in range(repeats):
+        marks: list[tuple[int, float, float]] = []
 
-    def progress(done: int, total: int) -> None:
-        marks.append((done, time.perf_counter()))
+        def progress(done: int, total: int, marks=marks) -> None:
+            marks.append((done, time.perf_counter(), time.process_time()))
 
-    started = time.perf_counter()
-    tree, stats = construct_rrst(
-        world,
-        uniform_sampler(world),
-        nodes,
-        np.random.default_rng(seed),
-        batch=batch,
-        max_draws=100 * nodes,
-        progress=progress,
-    )
-    seconds = time.perf_counter() - started
-    done = np.array([m[0] for m in marks])
-    times = np.array([m[1] for m in marks])
-    i = int(np.searchsorted(done, 0.9 * nodes))
-    # The marginal cost needs a few progress reports in the last tenth (not one big batch).
-    marginal = (times[-1] - times[i]) / (done[-1] - done[i]) if len(done) - i >= 5 else seconds / nodes
-    return {
-        "nodes": nodes,
-        "batch": batch,
-        "seconds": seconds,
-        "nodes_per_second": nodes / seconds,
-        "us_per_node": 1e6 * seconds / nodes,
-        "marginal_us_per_node": 1e6 * marginal,
-        "draws": stats.samples_drawn,
-        "redone_extensions": stats.redone_extensions,
-        **({"tree": tree} if keep else {}),
-    }
+        started, cpu = time.perf_counter(), time.process_time()
+        tree, stats = construct_rrst(
+            world,
+            uniform_sampler(world),
+            nodes,
+            np.random.default_rng(seed),
+            batch=batch,
+            max_draws=100 * nodes,
+            progress=progress,
+        )
+        seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
+        done = np.array([m[0] for m in marks])
+        i = int(np.searchsorted(done, 0.9 * nodes))
+        # The marginal cost needs a few progress reports in the last tenth (not one big batch).
+        few = len(done) - i < 5
+        span = max(done[-1] - done[i], 1)
+        marginal = seconds / nodes if few else (marks[-1][1] - marks[i][1]) / span
+        marginal_cpu = cpu / nodes if few else (marks[-1][2] - marks[i][2]) / span
+        row = {
+            "nodes": nodes,
+            "batch": batch,
+            "seconds": seconds,
+            "cpu_seconds": cpu,
+            "nodes_per_second": nodes / seconds,
+            "nodes_per_cpu_second": nodes / cpu,
+            "us_per_node": 1e6 * seconds / nodes,
+            "marginal_us_per_node": 1e6 * marginal,
+            "marginal_cpu_us_per_node": 1e6 * marginal_cpu,
+            "draws": stats.samples_drawn,
+            "redone_extensions": stats.redone_extensions,
+            "repeats": repeats,
+            **({"tree": tree} if keep else {}),
+        }
+        if best is None or row["seconds"] < best["seconds"]:
+            best = row
+    assert best is not None
+    return best
 
 
 def same_tree(a, b) -> bool:
     return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("states", "parents", "rewards", "terminal"))
 
 
-def physics_limit(world, extensions: int, chunk: int = 256) -> dict:
+def physics_limit(world, extensions: int, chunk: int = 256, repeats: int = 1) -> dict:
+    """The fastest of ``repeats`` runs of the bare physics (see the module docstring)."""
+    return min((_physics_limit(world, extensions, chunk) for _ in range(repeats)), key=lambda row: row["seconds"])
+
+
+def _physics_limit(world, extensions: int, chunk: int) -> dict:
     import mujoco
     from mujoco import rollout
 
@@ -101,11 +119,13 @@ def physics_limit(world, extensions: int, chunk: int = 256) -> dict:
     control = np.ascontiguousarray(setpoints[:, None, :])
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     datas = [mujoco.MjData(m) for _ in range(cores)]
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     for i in range(0, extensions, chunk):
         rollout.rollout(m, datas, init[i : i + chunk], control[i : i + chunk], nstep=HORIZON, persistent_pool=True)
-    seconds = time.perf_counter() - started
+    seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
     return {
+        "cpu_seconds": cpu,
+        "extensions_per_cpu_second": extensions / cpu,
         "extensions": extensions,
         "threads": cores,
         "seconds": seconds,
@@ -119,27 +139,50 @@ def _grow_ompl(planner, info, nodes: list[int], time_limit: float) -> list[dict]
     planner keeps its tree between calls), counting vertices between slices (not timed)."""
     from ompl import base as ob
 
-    out, elapsed, step, count = [], 0.0, 1e-3, 1
-    marks = [(0.0, 1)]
+    out, elapsed, cpu, step, count = [], 0.0, 0.0, 1e-3, 1
+    marks = [(0.0, 0.0, 1)]
     for target in sorted(nodes):
         while count < target and elapsed < time_limit:
-            began = time.perf_counter()
+            began, began_cpu = time.perf_counter(), time.process_time()
             planner.solve(ob.timedPlannerTerminationCondition(step))
             elapsed += time.perf_counter() - began
+            cpu += time.process_time() - began_cpu
             data = ob.PlannerData(info)
             planner.getPlannerData(data)
             count = data.numVertices()
-            marks.append((elapsed, count))
+            marks.append((elapsed, cpu, count))
             step = min(2 * step, 0.25)
-        (t0, n0), (t1, n1) = marks[-2], marks[-1]
-        seconds = t0 + (t1 - t0) * (target - n0) / max(n1 - n0, 1)  # linear within the last slice
-        out.append({"nodes": target, "seconds": seconds, "nodes_per_second": target / seconds, "reached": count})
+        (t0, c0, n0), (t1, c1, n1) = marks[-2], marks[-1]
+        share = (target - n0) / max(n1 - n0, 1)  # linear within the last slice
+        seconds, cpu_seconds = t0 + (t1 - t0) * share, c0 + (c1 - c0) * share
+        out.append(
+            {
+                "nodes": target,
+                "seconds": seconds,
+                "cpu_seconds": cpu_seconds,
+                "nodes_per_second": target / seconds,
+                "nodes_per_cpu_second": target / cpu_seconds,
+                "reached": count,
+            }
+        )
     return out
 
 
-def ompl_geometric(nodes: list[int], time_limit: float = 30.0) -> list[dict]:
+def _fastest(runs: list[list[dict]]) -> list[dict]:
+    """Per size, the fastest of several runs (by wall time)."""
+    return [min(rows, key=lambda row: row["seconds"]) for rows in zip(*runs, strict=True)]
+
+
+def ompl_geometric(nodes: list[int], repeats: int = 1, time_limit: float = 30.0) -> list[dict]:
+    return _fastest([_ompl_geometric(nodes, time_limit) for _ in range(repeats)])
+
+
+def _ompl_geometric(nodes: list[int], time_limit: float) -> list[dict]:
     from ompl import base as ob
     from ompl import geometric as og
+    from ompl import util
+
+    util.setLogLevel(util.LogLevel.LOG_WARN)
 
     space = ob.RealVectorStateSpace(2)
     bounds = ob.RealVectorBounds(2)
@@ -159,10 +202,17 @@ def ompl_geometric(nodes: list[int], time_limit: float = 30.0) -> list[dict]:
     return _grow_ompl(planner, setup.getSpaceInformation(), nodes, time_limit)
 
 
-def ompl_control(world, nodes: int, time_limit: float = 30.0) -> dict:
+def ompl_control(world, nodes: int, repeats: int = 1, time_limit: float = 30.0) -> dict:
+    return _fastest([[_ompl_control(world, nodes, time_limit)] for _ in range(repeats)])[0]
+
+
+def _ompl_control(world, nodes: int, time_limit: float) -> dict:
     import mujoco
     from ompl import base as ob
     from ompl import control as oc
+    from ompl import util
+
+    util.setLogLevel(util.LogLevel.LOG_WARN)
 
     m, d, adr = world.model, mujoco.MjData(world.model), world.qpos_adr
     space = ob.RealVectorStateSpace(2)
@@ -275,12 +325,15 @@ def main(argv: list[str] | None = None) -> int:
     kinematic = PuddleWorld.preset("paper", controller="kinematic")
     pd = PuddleWorld.preset("paper", controller="pd")
 
+    grow(kinematic, 300)  # warm up (imports, first calls) before anything is timed
+    grow(pd, 300)
     print("1. RRST growth (construct_rrst's default, batch auto: exactly batch 1's tree)", flush=True)
-    out["kinematic"] = [grow(kinematic, n, keep=n <= 10_000) for n in sizes]
+    repeats = {1000: 5, 10_000: 3, 100_000: 2}
+    out["kinematic"] = [grow(kinematic, n, keep=n <= 10_000, repeats=repeats.get(n, 1)) for n in sizes]
     out["kinematic_batch1"] = [grow(kinematic, n, 1, keep=True) for n in sizes[:2]]
     for exact, fast in zip(out["kinematic_batch1"], out["kinematic"], strict=False):
         exact["identical_to_default"] = same_tree(exact.pop("tree"), fast.pop("tree"))
-    out["pd"] = grow(pd, pd_nodes, keep=True)
+    out["pd"] = grow(pd, pd_nodes, keep=True, repeats=3)
     out["pd_batch1"] = grow(pd, pd_nodes, 1, keep=True)
     out["pd_batch1"]["identical_to_default"] = same_tree(out["pd_batch1"].pop("tree"), out["pd"].pop("tree"))
     rows = [*out["kinematic"], *out["kinematic_batch1"], out["pd"], out["pd_batch1"]]
@@ -288,22 +341,26 @@ def main(argv: list[str] | None = None) -> int:
         same = "" if "identical_to_default" not in row else f", tree identical: {row['identical_to_default']}"
         print(
             f"   {name:>9} {row['nodes']:>8} nodes, batch {row['batch']!s:>4}: {row['nodes_per_second']:>9.0f} "
-            f"nodes/s ({row['us_per_node']:.1f} us/node, marginal {row['marginal_us_per_node']:.1f}, "
-            f"redone {row['redone_extensions']}){same}",
+            f"nodes/s, {row['nodes_per_cpu_second']:>9.0f} per CPU s (marginal {row['marginal_us_per_node']:.1f} us, "
+            f"{row['marginal_cpu_us_per_node']:.1f} CPU us; redone {row['redone_extensions']}){same}",
             flush=True,
         )
     print("2. physics limit", flush=True)
-    out["physics"] = physics_limit(pd, pd_nodes)
+    out["physics"] = physics_limit(pd, pd_nodes, repeats=3)
     print(
-        f"   {out['physics']['extensions_per_second']:.0f} extensions/s "
+        f"   {out['physics']['extensions_per_second']:.0f} extensions/s, "
+        f"{out['physics']['extensions_per_cpu_second']:.0f} per CPU s "
         f"({out['physics']['steps_per_second'] / 1e6:.2f} M steps/s on {out['physics']['threads']} threads)"
     )
     print("3. OMPL", flush=True)
     try:
-        out["ompl_geometric"] = ompl_geometric([n for n in sizes if n <= 100_000])
-        out["ompl_control"] = ompl_control(pd, pd_nodes)
+        out["ompl_geometric"] = ompl_geometric([n for n in sizes if n <= 100_000], repeats=3)
+        out["ompl_control"] = ompl_control(pd, pd_nodes, repeats=2)
         for row in out["ompl_geometric"]:
-            print(f"   geometric RRT to {row['nodes']:>7} nodes: {row['nodes_per_second']:.0f} nodes/s")
+            print(
+                f"   geometric RRT to {row['nodes']:>7} nodes: {row['nodes_per_second']:.0f} nodes/s, "
+                f"{row['nodes_per_cpu_second']:.0f} per CPU s"
+            )
         print(
             f"   control::RRT to {out['ompl_control']['nodes']} nodes: "
             f"{out['ompl_control']['nodes_per_second']:.0f} nodes/s"
@@ -339,18 +396,25 @@ def main(argv: list[str] | None = None) -> int:
             targets[f"kinematic growth at {n:.0e} nodes / OMPL geometric RRT (>= 1.0)"] = (
                 kin[n]["nodes_per_second"] / row["nodes_per_second"]
             )
+            targets[f"   the same in CPU time at {n:.0e}"] = (
+                kin[n]["nodes_per_cpu_second"] / row["nodes_per_cpu_second"]
+            )
         targets["pd growth / OMPL control::RRT (>= 2.5)"] = (
             out["pd"]["nodes_per_second"] / out["ompl_control"]["nodes_per_second"]
         )
     targets["pd growth / physics limit (>= 0.70)"] = (
         out["pd"]["nodes_per_second"] / out["physics"]["extensions_per_second"]
     )
+    targets["   the same in CPU time"] = out["pd"]["nodes_per_cpu_second"] / out["physics"]["extensions_per_cpu_second"]
     # Marginal costs (the last tenth of the growth): a small tree's average is inflated by
     # start-up costs, which would flatter the ratio.
     for n in sorted(kin):
         if n > 10_000 and 10_000 in kin:
             targets[f"marginal cost per node at {n:.0e} / at 1e+04 (<= 2)"] = (
                 kin[n]["marginal_us_per_node"] / kin[10_000]["marginal_us_per_node"]
+            )
+            targets[f"   the same in CPU time at {n:.0e}"] = (
+                kin[n]["marginal_cpu_us_per_node"] / kin[10_000]["marginal_cpu_us_per_node"]
             )
     targets["default growth / batch 1, kinematic at 1e+04"] = (
         kin[sizes[1]]["nodes_per_second"] / out["kinematic_batch1"][1]["nodes_per_second"]
