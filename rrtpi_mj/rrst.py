@@ -175,7 +175,10 @@ def construct_rrst(
     where the re-simulated extensions stay around ten per cent (more in a young tree fed far
     samples, as a uniform g; fewer as it fills the space). The i-th sample of g, and any
     transition noise of its extension (a domain's ``noise_dim`` standard normals, drawn per
-    sample from a stream seeded once from ``rng``), do not depend on the rounds.
+    sample from a stream seeded once from ``rng``), do not depend on the rounds. A domain
+    whose ``extend`` draws randomness must therefore say how much (``noise_dim``) and take it
+    as ``extend(..., noise=...)``, as ``Robot`` does; one that draws from ``rng`` itself gets
+    trees that depend on ``batch``.
 
     A sample that a node already lies on (within ``domain.min_move``) is dropped without an
     extension. A sample whose nearest node is terminal is given to the nearest live node

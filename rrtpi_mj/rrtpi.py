@@ -420,7 +420,10 @@ class RRTPI:
         value: ValueFunction | None = None
         first = 1
         if resume is not None:
-            if resume.config != config:
+            # batch is a speed knob (every batch grows the same trees): a run may go on with another.
+            if {k: v for k, v in resume.config.items() if k != "batch"} != {
+                k: v for k, v in config.items() if k != "batch"
+            }:
                 raise ConfigurationError("resume holds a run with other settings than this RRTPI's")
             if len(resume.trees) > iterations:
                 raise ConfigurationError(f"resume already holds {len(resume.trees)} > {iterations} iterations")
