@@ -311,6 +311,48 @@ def peak_memory(nodes: int) -> dict:
     return {"nodes": len(tree), "peak_mb": peak / 2**20, "after_mb": current / 2**20, "tree_arrays_mb": held / 2**20}
 
 
+def targets_of(out: dict) -> dict[str, float]:
+    """The ratios against the performance issue's targets, from the figures of one run."""
+    kin = {row["nodes"]: row for row in out["kinematic"]}
+    targets: dict[str, float] = {}
+    if "ompl_geometric" in out:
+        for row in out["ompl_geometric"]:
+            n = row["nodes"]
+            targets[f"kinematic growth at {n:.0e} nodes / OMPL geometric RRT (>= 1.0)"] = (
+                kin[n]["nodes_per_second"] / row["nodes_per_second"]
+            )
+            targets[f"   in CPU time, at {n:.0e} nodes / OMPL"] = (
+                kin[n]["nodes_per_cpu_second"] / row["nodes_per_cpu_second"]
+            )
+        targets["pd growth / OMPL control::RRT (>= 2.5)"] = (
+            out["pd"]["nodes_per_second"] / out["ompl_control"]["nodes_per_second"]
+        )
+    targets["pd growth / physics limit (>= 0.70)"] = (
+        out["pd"]["nodes_per_second"] / out["physics"]["extensions_per_second"]
+    )
+    targets["   in CPU time, pd / physics limit"] = (
+        out["pd"]["nodes_per_cpu_second"] / out["physics"]["extensions_per_cpu_second"]
+    )
+    # Marginal costs (the last tenth of the growth): a small tree's average is inflated by
+    # start-up costs, which would flatter the ratio.
+    for n in sorted(kin):
+        if n > 10_000 and 10_000 in kin:
+            targets[f"marginal cost per node at {n:.0e} / at 1e+04 (<= 2)"] = (
+                kin[n]["marginal_us_per_node"] / kin[10_000]["marginal_us_per_node"]
+            )
+            targets[f"   in CPU time, marginal at {n:.0e} / at 1e+04"] = (
+                kin[n]["marginal_cpu_us_per_node"] / kin[10_000]["marginal_cpu_us_per_node"]
+            )
+    targets["default growth / batch 1, kinematic at 1e+04"] = (
+        kin[10_000]["nodes_per_second"] / out["kinematic_batch1"][1]["nodes_per_second"]
+    )
+    targets["default growth / batch 1, pd"] = out["pd"]["nodes_per_second"] / out["pd_batch1"]["nodes_per_second"]
+    if "reproduction" in out:
+        targets["reproduction wall seconds (< 30)"] = out["reproduction"]["seconds"]
+    targets["peak MB of the 1e6-node tree (< 200)"] = out["memory"]["peak_mb"]
+    return targets
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes: a fast check of the script")
@@ -388,41 +430,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     out["machine"]["load_average_after"] = os.getloadavg()
 
-    kin = {row["nodes"]: row for row in out["kinematic"]}
-    targets: dict[str, float] = {}
-    if "ompl_geometric" in out:
-        for row in out["ompl_geometric"]:
-            n = row["nodes"]
-            targets[f"kinematic growth at {n:.0e} nodes / OMPL geometric RRT (>= 1.0)"] = (
-                kin[n]["nodes_per_second"] / row["nodes_per_second"]
-            )
-            targets[f"   the same in CPU time at {n:.0e}"] = (
-                kin[n]["nodes_per_cpu_second"] / row["nodes_per_cpu_second"]
-            )
-        targets["pd growth / OMPL control::RRT (>= 2.5)"] = (
-            out["pd"]["nodes_per_second"] / out["ompl_control"]["nodes_per_second"]
-        )
-    targets["pd growth / physics limit (>= 0.70)"] = (
-        out["pd"]["nodes_per_second"] / out["physics"]["extensions_per_second"]
-    )
-    targets["   the same in CPU time"] = out["pd"]["nodes_per_cpu_second"] / out["physics"]["extensions_per_cpu_second"]
-    # Marginal costs (the last tenth of the growth): a small tree's average is inflated by
-    # start-up costs, which would flatter the ratio.
-    for n in sorted(kin):
-        if n > 10_000 and 10_000 in kin:
-            targets[f"marginal cost per node at {n:.0e} / at 1e+04 (<= 2)"] = (
-                kin[n]["marginal_us_per_node"] / kin[10_000]["marginal_us_per_node"]
-            )
-            targets[f"   the same in CPU time at {n:.0e}"] = (
-                kin[n]["marginal_cpu_us_per_node"] / kin[10_000]["marginal_cpu_us_per_node"]
-            )
-    targets["default growth / batch 1, kinematic at 1e+04"] = (
-        kin[sizes[1]]["nodes_per_second"] / out["kinematic_batch1"][1]["nodes_per_second"]
-    )
-    targets["default growth / batch 1, pd"] = out["pd"]["nodes_per_second"] / out["pd_batch1"]["nodes_per_second"]
-    if "reproduction" in out:
-        targets["reproduction wall seconds (< 30)"] = out["reproduction"]["seconds"]
-    targets["peak MB of the 1e6-node tree (< 200)"] = out["memory"]["peak_mb"]
+    targets = targets_of(out)
     out["targets"] = targets
     print("\ntargets")
     for name, value in targets.items():
