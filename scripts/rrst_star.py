@@ -82,7 +82,6 @@ def measure(
 
 def markdown(rows: list[dict[str, Any]]) -> str:
     """The rows as a markdown table."""
-
     def num(x: float | None, fmt: str) -> str:
         return "-" if x is None else format(x, fmt)
 

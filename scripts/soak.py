@@ -106,9 +106,9 @@ def run_one(job: SoakJob) -> dict[str, Any]:
     started = time.perf_counter()
     try:
         robot = _robot(job.robot, job.controller)
-        result = RRTPI(robot, job.samples, seed=job.seed, best=type(robot).DEFAULT_BEST, rewire=job.rewire).run(
-            job.iterations
-        )
+        result = RRTPI(
+            robot, job.samples, seed=job.seed, best=type(robot).DEFAULT_BEST, rewire=job.rewire
+        ).run(job.iterations)
         violations = result_violations(result)
         record["violations"] = violations[:VIOLATION_LINES] + (
             [f"... and {len(violations) - VIOLATION_LINES} more"] if len(violations) > VIOLATION_LINES else []
