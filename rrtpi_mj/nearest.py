@@ -1,15 +1,21 @@
 """GrowingKDTree: exact nearest neighbours over a point set that grows one batch at a time.
 
 pykdtree's k-d trees are static, so the index is a logarithmic method (Bentley and Saxe):
-the newest points sit in a small buffer searched by brute force, and older points in a few
+the newest points sit in a buffer, and older points in a few
 static k-d trees ("levels") whose sizes fall geometrically from the oldest to the newest.
 When the buffer fills it becomes a level, and a level is merged into the one before it while
 that one is less than ``growth`` times its size. So there are at most about
 ``log_growth(n / buffer_size) + 1`` levels, each point is rebuilt about
 ``growth / 2 * log_growth(n / buffer_size)`` times in all, and a query costs a few k-d tree
-descents plus a bounded brute-force scan: nearly flat as n grows. growth 4 (the default) was
-the fastest measured for tree growth (kinematic, 1e5 nodes, batch 256: 83k nodes/s, against
-65k with 32, whose levels are rebuilt 16 times each; scripts/bench.py).
+descents plus the buffer: nearly flat as n grows. growth 4 (the default) was the fastest
+measured for tree growth (kinematic, 1e5 nodes, batch 256: 83k nodes/s, against 65k with 32,
+whose levels are rebuilt 16 times each; scripts/bench.py). A small query scans the buffer by
+brute force; a large one (more than 8192 query-point pairs, as ConstructRRST's rounds ask)
+searches it through a k-d tree built for it and kept until the buffer changes. That makes a
+large buffer cheap, and a large buffer means fewer levels and fewer rebuilds: with 4096 (the
+default) instead of 256, queries of 512 points plus their insertion cost 5.8 instead of 8.8 us
+per point at 1e6 points and 3.1 instead of 3.2 at 1e4 (CPU time, one thread, measured on a
+shared 2-core machine; scripts/bench_nearest.py measures the same in wall time).
 
 Wrapped coordinates (angles) are handled exactly by also querying each point shifted by
 plus and minus the period on every wrapped axis.
@@ -24,7 +30,11 @@ from pykdtree.kdtree import KDTree
 
 from rrtpi_mj.errors import ConfigurationError
 
-__all__ = ["GrowingKDTree"]
+__all__ = ["GrowingKDTree", "nearest"]
+
+#: a query of more than this many (query, buffer point) pairs searches the buffer through a
+#: k-d tree built for it (kept until the buffer changes) instead of by brute force
+_BUFFER_TREE_PAIRS = 8192
 
 
 class GrowingKDTree:
@@ -44,7 +54,7 @@ class GrowingKDTree:
         dim: int,
         *,
         period: np.ndarray | None = None,
-        buffer_size: int = 256,
+        buffer_size: int = 4096,
         growth: int = 4,
         leafsize: int = 16,
     ) -> None:
@@ -70,6 +80,7 @@ class GrowingKDTree:
         self._points = np.empty((max(1024, buffer_size), dim))
         self._n = 0
         self._levels: list[tuple[int, int, KDTree]] = []  # (start, end, tree), oldest first
+        self._buffer_tree: tuple[int, KDTree] | None = None  # (end, tree) over the buffer, if built
 
     def __len__(self) -> int:
         return self._n
@@ -154,19 +165,41 @@ class GrowingKDTree:
                 best_i = np.where(better, i, best_i)
         lo = self._indexed_end
         if lo < self._n:
-            buf = self._points[lo : self._n]
-            diff = buf[None, :, :] - queries[:, None, :]
-            if len(self._shifts) > 1:
-                wrap = np.isfinite(self.period)
-                p = np.where(wrap, self.period, 1.0)
-                diff = np.where(wrap, diff - p * np.floor(diff / p + 0.5), diff)
-            sq = np.einsum("qnd,qnd->qn", diff, diff)
-            j = sq.argmin(axis=1)
-            d = np.sqrt(sq[np.arange(n_q), j])
+            if n_q * (self._n - lo) > _BUFFER_TREE_PAIRS and self._n - lo >= 32:
+                d, j = self._query_buffer_tree(lo, shifted, n_q)
+            else:
+                d, j = self._query_buffer(lo, queries)
             better = d < best_d
             best_d = np.where(better, d, best_d)
             best_i = np.where(better, j + lo, best_i)
         return best_d, best_i
+
+    def _query_buffer(self, lo: int, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Brute force over the buffer: (q,) distances and buffer offsets."""
+        buf = self._points[lo : self._n]
+        diff = buf[None, :, :] - queries[:, None, :]
+        if len(self._shifts) > 1:
+            wrap = np.isfinite(self.period)
+            p = np.where(wrap, self.period, 1.0)
+            diff = np.where(wrap, diff - p * np.floor(diff / p + 0.5), diff)
+        sq = np.einsum("qnd,qnd->qn", diff, diff)
+        j = sq.argmin(axis=1)
+        return np.sqrt(sq[np.arange(len(queries)), j]), j
+
+    def _query_buffer_tree(self, lo: int, shifted: np.ndarray, n_q: int) -> tuple[np.ndarray, np.ndarray]:
+        """The buffer through a k-d tree of its own (built once per buffer content)."""
+        if self._buffer_tree is None or self._buffer_tree[0] != self._n or self._indexed_end != lo:
+            data = np.ascontiguousarray(self._points[lo : self._n])
+            self._buffer_tree = (self._n, KDTree(data, leafsize=self.leafsize))
+        tree = self._buffer_tree[1]
+        dist, idx = tree.query(shifted, k=1)
+        n_s = len(self._shifts)
+        if n_s == 1:
+            return dist, idx.astype(np.int64)
+        dist, idx = dist.reshape(n_s, n_q), idx.reshape(n_s, n_q)
+        which = dist.argmin(axis=0)
+        columns = np.arange(n_q)
+        return dist[which, columns], idx[which, columns].astype(np.int64)
 
     def query_radius(self, point: np.ndarray, radius: float, *, k: int = 16) -> np.ndarray:
         """The insertion ids of every point within ``radius`` (wrapped distance, inclusive) of one point.
@@ -204,3 +237,41 @@ class GrowingKDTree:
                 diff = np.where(wrap, diff - p * np.floor(diff / p + 0.5), diff)
             found.append(np.flatnonzero(np.einsum("nd,nd->n", diff, diff) <= radius * radius) + lo)
         return np.unique(np.concatenate(found)) if found else np.empty(0, dtype=np.int64)
+
+
+def nearest(
+    points: np.ndarray, queries: np.ndarray, period: np.ndarray | None = None, *, k: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """The k nearest of a fixed set of points to each query (exact, wrapped), nearest first.
+
+    Args:
+        points: (n, d) points, within one period on wrapped axes.
+        queries: (q, d) query points, within one period on wrapped axes.
+        period: (d,) period of each wrapped coordinate, inf where it does not wrap (None: none).
+        k: neighbours per query, >= 1.
+
+    Returns:
+        dist: (q, k) distances; idx: (q, k) int64 point ids. On a wrapped axis each point is
+        also found at its images one period away, so a point may come back more than once
+        (then with a larger distance); missing neighbours (fewer than k points) are inf, -1.
+    """
+    points = np.asarray(points, dtype=float)
+    queries = np.ascontiguousarray(queries, dtype=float)
+    n = len(points)
+    if n == 0:
+        return np.full((len(queries), k), np.inf), np.full((len(queries), k), -1, dtype=np.int64)
+    if period is not None and np.isfinite(period).any():
+        period = np.asarray(period, dtype=float)
+        wrapped = np.flatnonzero(np.isfinite(period))
+        copies = []
+        for combo in itertools.product((0.0, 1.0, -1.0), repeat=len(wrapped)):
+            shift = np.zeros(points.shape[1])
+            shift[wrapped] = np.asarray(combo) * period[wrapped]
+            copies.append(points + shift)
+        points = np.concatenate(copies)
+    tree = KDTree(np.ascontiguousarray(points), leafsize=16)
+    dist, idx = tree.query(queries, k=k)
+    dist = np.asarray(dist, dtype=float).reshape(len(queries), k)
+    idx = np.asarray(idx, dtype=np.int64).reshape(len(queries), k)
+    found = idx < len(points)  # pykdtree marks a missing neighbour with the id len(points)
+    return np.where(found, dist, np.inf), np.where(found, idx % n, -1)

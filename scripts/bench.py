@@ -3,17 +3,21 @@
 
     python scripts/bench.py [--quick] [--skip-reproduction] [--json bench.json]
 
-1. RRST growth, nodes per second: kinematic at 1e3, 1e4, 1e5, 1e6 nodes (batched), plus the
-   exact Algorithm 2 (batch 1) at 1e3 and 1e4; pd (MuJoCo physics) at 15000 nodes on the paper
-   preset, batch 1 and batched. Samples are uniform over the state space (a first iteration).
+1. RRST growth, nodes per second, with construct_rrst's default (batch "auto", which grows
+   exactly the tree of Algorithm 2, batch 1): kinematic at 1e3, 1e4, 1e5 and 1e6 nodes, with
+   the marginal cost per node at each size (the last tenth of the growth); batch 1 itself at
+   1e3 and 1e4 (its trees checked identical to the default's); pd (MuJoCo physics) at 15000
+   nodes, default and batch 1. Samples are uniform over the paper preset (a first iteration).
 2. The physics limit: the same number of extensions with the same 30 substeps as raw
    mujoco.rollout calls with precomputed setpoints on all cores, and nothing else.
 3. OMPL (pip install ".[bench]"): geometric RRT (range 1, the same puddle as validity
-   checker) and control::RRT whose propagator runs the same MuJoCo point mass for the same
-   30 substeps, nodes of tree growth per second (3 s each, a goal they never reach).
+   checker) timed to 1e3, 1e4 and 1e5 nodes, and control::RRT whose propagator runs the same
+   MuJoCo point mass for the same 30 substeps, timed to the pd tree's size (a goal neither
+   ever reaches).
 4. FPE: seconds per iteration against one plain fit of the same regressor on the same data.
-5. The whole reproduction (15 runs of 1 x 15000 and of 5 x 3000, kinematic), wall time, with
-   the exact Algorithm 2 (batch 1) and with batch "auto".
+5. The reproduction: ``rrtpi-mj reproduce --runs 15 --controller kinematic`` (30 runs),
+   wall time, and whether its table matches docs/results/reproduce_kinematic.md (all but
+   the seconds column).
 6. Peak memory (tracemalloc) while growing a 1e6-node tree.
 Ratios against the targets of the performance issue are printed at the end.
 """
@@ -23,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -41,41 +46,65 @@ def uniform_sampler(world):
     return lambda n, rng: world.space.sample_uniform(n, rng)
 
 
-def grow(world, nodes: int, batch: int, seed: int = 0) -> dict:
-    """Grow a tree of ``nodes`` new nodes; the average and the marginal (last tenth) cost per node."""
-    marks: list[tuple[int, float]] = []
+def grow(world, nodes: int, batch: int | str = "auto", seed: int = 0, keep: bool = False, repeats: int = 1) -> dict:
+    """Grow a tree of ``nodes`` new nodes, the fastest of ``repeats`` tries (the same tree each
+    time); the average and the marginal (last tenth) cost per node, in wall and CPU time."""
+    best: dict | None = None
+    for _ in range(repeats):
+        marks: list[tuple[int, float, float]] = []
 
-    def progress(done: int, total: int) -> None:
-        marks.append((done, time.perf_counter()))
+        def progress(done: int, total: int, marks=marks) -> None:
+            marks.append((done, time.perf_counter(), time.process_time()))
 
-    started = time.perf_counter()
-    tree, stats = construct_rrst(
-        world,
-        uniform_sampler(world),
-        nodes,
-        np.random.default_rng(seed),
-        batch=batch,
-        max_draws=100 * nodes,
-        progress=progress,
-    )
-    seconds = time.perf_counter() - started
-    done = np.array([m[0] for m in marks])
-    times = np.array([m[1] for m in marks])
-    i = int(np.searchsorted(done, 0.9 * nodes))
-    # The marginal cost needs a few progress reports in the last tenth (not one big batch).
-    marginal = (times[-1] - times[i]) / (done[-1] - done[i]) if len(done) - i >= 5 else seconds / nodes
-    return {
-        "nodes": nodes,
-        "batch": batch,
-        "seconds": seconds,
-        "nodes_per_second": nodes / seconds,
-        "us_per_node": 1e6 * seconds / nodes,
-        "marginal_us_per_node": 1e6 * marginal,
-        "draws": stats.samples_drawn,
-    }
+        started, cpu = time.perf_counter(), time.process_time()
+        tree, stats = construct_rrst(
+            world,
+            uniform_sampler(world),
+            nodes,
+            np.random.default_rng(seed),
+            batch=batch,
+            max_draws=100 * nodes,
+            progress=progress,
+        )
+        seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
+        done = np.array([m[0] for m in marks])
+        i = int(np.searchsorted(done, 0.9 * nodes))
+        # The marginal cost needs a few progress reports in the last tenth (not one big batch).
+        few = len(done) - i < 5
+        span = max(done[-1] - done[i], 1)
+        marginal = seconds / nodes if few else (marks[-1][1] - marks[i][1]) / span
+        marginal_cpu = cpu / nodes if few else (marks[-1][2] - marks[i][2]) / span
+        row = {
+            "nodes": nodes,
+            "batch": batch,
+            "seconds": seconds,
+            "cpu_seconds": cpu,
+            "nodes_per_second": nodes / seconds,
+            "nodes_per_cpu_second": nodes / cpu,
+            "us_per_node": 1e6 * seconds / nodes,
+            "marginal_us_per_node": 1e6 * marginal,
+            "marginal_cpu_us_per_node": 1e6 * marginal_cpu,
+            "draws": stats.samples_drawn,
+            "redone_extensions": stats.redone_extensions,
+            "repeats": repeats,
+            **({"tree": tree} if keep else {}),
+        }
+        if best is None or row["seconds"] < best["seconds"]:
+            best = row
+    assert best is not None
+    return best
 
 
-def physics_limit(world, extensions: int, chunk: int = 256) -> dict:
+def same_tree(a, b) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("states", "parents", "rewards", "terminal"))
+
+
+def physics_limit(world, extensions: int, chunk: int = 256, repeats: int = 1) -> dict:
+    """The fastest of ``repeats`` runs of the bare physics (see the module docstring)."""
+    return min((_physics_limit(world, extensions, chunk) for _ in range(repeats)), key=lambda row: row["seconds"])
+
+
+def _physics_limit(world, extensions: int, chunk: int) -> dict:
     import mujoco
     from mujoco import rollout
 
@@ -90,11 +119,13 @@ def physics_limit(world, extensions: int, chunk: int = 256) -> dict:
     control = np.ascontiguousarray(setpoints[:, None, :])
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     datas = [mujoco.MjData(m) for _ in range(cores)]
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     for i in range(0, extensions, chunk):
         rollout.rollout(m, datas, init[i : i + chunk], control[i : i + chunk], nstep=HORIZON, persistent_pool=True)
-    seconds = time.perf_counter() - started
+    seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
     return {
+        "cpu_seconds": cpu,
+        "extensions_per_cpu_second": extensions / cpu,
         "extensions": extensions,
         "threads": cores,
         "seconds": seconds,
@@ -103,9 +134,55 @@ def physics_limit(world, extensions: int, chunk: int = 256) -> dict:
     }
 
 
-def ompl_geometric(seconds: float) -> dict:
+def _grow_ompl(planner, info, nodes: list[int], time_limit: float) -> list[dict]:
+    """Time an OMPL planner's tree growth to each size in ``nodes``: solve in short slices (the
+    planner keeps its tree between calls), counting vertices between slices (not timed)."""
+    from ompl import base as ob
+
+    out, elapsed, cpu, step, count = [], 0.0, 0.0, 1e-3, 1
+    marks = [(0.0, 0.0, 1)]
+    for target in sorted(nodes):
+        while count < target and elapsed < time_limit:
+            began, began_cpu = time.perf_counter(), time.process_time()
+            planner.solve(ob.timedPlannerTerminationCondition(step))
+            elapsed += time.perf_counter() - began
+            cpu += time.process_time() - began_cpu
+            data = ob.PlannerData(info)
+            planner.getPlannerData(data)
+            count = data.numVertices()
+            marks.append((elapsed, cpu, count))
+            step = min(2 * step, 0.25)
+        (t0, c0, n0), (t1, c1, n1) = marks[-2], marks[-1]
+        share = (target - n0) / max(n1 - n0, 1)  # linear within the last slice
+        seconds, cpu_seconds = t0 + (t1 - t0) * share, c0 + (c1 - c0) * share
+        out.append(
+            {
+                "nodes": target,
+                "seconds": seconds,
+                "cpu_seconds": cpu_seconds,
+                "nodes_per_second": target / seconds,
+                "nodes_per_cpu_second": target / cpu_seconds,
+                "reached": count,
+            }
+        )
+    return out
+
+
+def _fastest(runs: list[list[dict]]) -> list[dict]:
+    """Per size, the fastest of several runs (by wall time)."""
+    return [min(rows, key=lambda row: row["seconds"]) for rows in zip(*runs, strict=True)]
+
+
+def ompl_geometric(nodes: list[int], repeats: int = 1, time_limit: float = 30.0) -> list[dict]:
+    return _fastest([_ompl_geometric(nodes, time_limit) for _ in range(repeats)])
+
+
+def _ompl_geometric(nodes: list[int], time_limit: float) -> list[dict]:
     from ompl import base as ob
     from ompl import geometric as og
+    from ompl import util
+
+    util.setLogLevel(util.LogLevel.LOG_WARN)
 
     space = ob.RealVectorStateSpace(2)
     bounds = ob.RealVectorBounds(2)
@@ -121,18 +198,21 @@ def ompl_geometric(seconds: float) -> dict:
     planner.setRange(1.0)
     planner.setGoalBias(0.0)
     setup.setPlanner(planner)
-    began = time.perf_counter()
-    setup.solve(seconds)
-    took = time.perf_counter() - began
-    data = ob.PlannerData(setup.getSpaceInformation())
-    planner.getPlannerData(data)
-    return {"nodes": data.numVertices(), "seconds": took, "nodes_per_second": data.numVertices() / took}
+    setup.setup()
+    return _grow_ompl(planner, setup.getSpaceInformation(), nodes, time_limit)
 
 
-def ompl_control(world, seconds: float) -> dict:
+def ompl_control(world, nodes: int, repeats: int = 1, time_limit: float = 30.0) -> dict:
+    return _fastest([[_ompl_control(world, nodes, time_limit)] for _ in range(repeats)])[0]
+
+
+def _ompl_control(world, nodes: int, time_limit: float) -> dict:
     import mujoco
     from ompl import base as ob
     from ompl import control as oc
+    from ompl import util
+
+    util.setLogLevel(util.LogLevel.LOG_WARN)
 
     m, d, adr = world.model, mujoco.MjData(world.model), world.qpos_adr
     space = ob.RealVectorStateSpace(2)
@@ -168,12 +248,8 @@ def ompl_control(world, seconds: float) -> dict:
     planner = oc.RRT(info)
     planner.setGoalBias(0.0)
     setup.setPlanner(planner)
-    began = time.perf_counter()
-    setup.solve(seconds)
-    took = time.perf_counter() - began
-    data = ob.PlannerData(info)
-    planner.getPlannerData(data)
-    return {"nodes": data.numVertices(), "seconds": took, "nodes_per_second": data.numVertices() / took}
+    setup.setup()
+    return _grow_ompl(planner, info, [nodes], time_limit)[0]
 
 
 def fpe_cost(world, nodes: int, iterations: int = 30) -> dict:
@@ -181,7 +257,7 @@ def fpe_cost(world, nodes: int, iterations: int = 30) -> dict:
     data: the targets of FPE's last iteration (a tree fitted to V's real structure)."""
     from rrtpi_mj.fpe import default_regressor, fitted_policy_evaluation
 
-    tree, _ = construct_rrst(world, uniform_sampler(world), nodes, np.random.default_rng(1), batch=256)
+    tree, _ = construct_rrst(world, uniform_sampler(world), nodes, np.random.default_rng(1))
     data = tree.experience()
     started = time.perf_counter()
     result = fitted_policy_evaluation(
@@ -201,77 +277,135 @@ def fpe_cost(world, nodes: int, iterations: int = 30) -> dict:
     }
 
 
-def reproduction(batch: int | str) -> dict:
-    from rrtpi_mj.experiments import reproduce_jobs, run_sweep
-
+def reproduction() -> dict:
+    """``rrtpi-mj reproduce --runs 15 --controller kinematic``, wall time, its table checked
+    against the committed one (every column but the seconds)."""
+    committed = Path(__file__).resolve().parent.parent / "docs" / "results" / "reproduce_kinematic.md"
     with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, "-m", "rrtpi_mj", "reproduce", "--runs", "15", "--controller", "kinematic"]
         started = time.perf_counter()
-        jobs = reproduce_jobs(15, "kinematic", batch=batch)
-        records = run_sweep(jobs, Path(tmp) / "results.jsonl", progress=False)
+        subprocess.run([*command, "--out", tmp], check=True, stdout=subprocess.DEVNULL)
         seconds = time.perf_counter() - started
-    ok = [r for r in records if not r.get("error")]
+        table = _table_rows(Path(tmp) / "summary.md")
     return {
-        "batch": batch,
-        "runs": len(records),
-        "failed": len(records) - len(ok),
+        "command": " ".join(["rrtpi-mj", *command[3:]]),
         "seconds": seconds,
-        "goal_rate": float(np.mean([r["tree_reached_goal"] for r in ok])),
+        "table_matches_committed": committed.exists() and table == _table_rows(committed),
+        "rows": table,
     }
+
+
+def _table_rows(path: Path) -> list[list[str]]:
+    """The rows of a summary table without its last column (seconds per run)."""
+    rows = [line.split("|")[1:-2] for line in path.read_text().splitlines() if line.startswith("| rrtpi")]
+    return [[cell.strip() for cell in row] for row in rows]
 
 
 def peak_memory(nodes: int) -> dict:
     world = PuddleWorld.preset("paper", controller="kinematic")
     tracemalloc.start()
-    tree, _ = construct_rrst(
-        world, uniform_sampler(world), nodes, np.random.default_rng(2), batch=256, max_draws=100 * nodes
-    )
+    tree, _ = construct_rrst(world, uniform_sampler(world), nodes, np.random.default_rng(2), max_draws=100 * nodes)
     current, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     held = sum(a.nbytes for a in (tree.states, tree.parents, tree.rewards, tree.terminal))
     return {"nodes": len(tree), "peak_mb": peak / 2**20, "after_mb": current / 2**20, "tree_arrays_mb": held / 2**20}
 
 
+def targets_of(out: dict) -> dict[str, float]:
+    """The ratios against the performance issue's targets, from the figures of one run."""
+    kin = {row["nodes"]: row for row in out["kinematic"]}
+    targets: dict[str, float] = {}
+    if "ompl_geometric" in out:
+        for row in out["ompl_geometric"]:
+            n = row["nodes"]
+            targets[f"kinematic growth at {n:.0e} nodes / OMPL geometric RRT (>= 1.0)"] = (
+                kin[n]["nodes_per_second"] / row["nodes_per_second"]
+            )
+            targets[f"   in CPU time, at {n:.0e} nodes / OMPL"] = (
+                kin[n]["nodes_per_cpu_second"] / row["nodes_per_cpu_second"]
+            )
+        targets["pd growth / OMPL control::RRT (>= 2.5)"] = (
+            out["pd"]["nodes_per_second"] / out["ompl_control"]["nodes_per_second"]
+        )
+    targets["pd growth / physics limit (>= 0.70)"] = (
+        out["pd"]["nodes_per_second"] / out["physics"]["extensions_per_second"]
+    )
+    targets["   in CPU time, pd / physics limit"] = (
+        out["pd"]["nodes_per_cpu_second"] / out["physics"]["extensions_per_cpu_second"]
+    )
+    # Marginal costs (the last tenth of the growth): a small tree's average is inflated by
+    # start-up costs, which would flatter the ratio.
+    for n in sorted(kin):
+        if n > 10_000 and 10_000 in kin:
+            targets[f"marginal cost per node at {n:.0e} / at 1e+04 (<= 2)"] = (
+                kin[n]["marginal_us_per_node"] / kin[10_000]["marginal_us_per_node"]
+            )
+            targets[f"   in CPU time, marginal at {n:.0e} / at 1e+04"] = (
+                kin[n]["marginal_cpu_us_per_node"] / kin[10_000]["marginal_cpu_us_per_node"]
+            )
+    targets["default growth / batch 1, kinematic at 1e+04"] = (
+        kin[10_000]["nodes_per_second"] / out["kinematic_batch1"][1]["nodes_per_second"]
+    )
+    targets["default growth / batch 1, pd"] = out["pd"]["nodes_per_second"] / out["pd_batch1"]["nodes_per_second"]
+    if "reproduction" in out:
+        targets["reproduction wall seconds (< 30)"] = out["reproduction"]["seconds"]
+    targets["peak MB of the 1e6-node tree (< 200)"] = out["memory"]["peak_mb"]
+    return targets
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes: a fast check of the script")
-    parser.add_argument("--skip-reproduction", action="store_true", help="skip the 2-minute reproduction")
-    parser.add_argument(
-        "--batch",
-        type=lambda t: t if t == "auto" else int(t),
-        default=256,
-        help="the batched runs' batch (default 256)",
-    )
+    parser.add_argument("--skip-reproduction", action="store_true", help="skip the reproduction (30 runs)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
     args = parser.parse_args(argv)
-    sizes = [1000, 10000] if args.quick else [1000, 10000, 100000, 1000000]
+    sizes = [1000, 10000] if args.quick else [1000, 10_000, 100_000, 1_000_000]
     pd_nodes = 2000 if args.quick else 15000
-    out: dict = {"machine": {"cores": os.cpu_count(), "python": sys.version.split()[0]}}
+    out: dict = {
+        "machine": {"cores": os.cpu_count(), "python": sys.version.split()[0], "load_average": os.getloadavg()}
+    }
     kinematic = PuddleWorld.preset("paper", controller="kinematic")
     pd = PuddleWorld.preset("paper", controller="pd")
 
-    print("1. RRST growth", flush=True)
-    out["kinematic"] = [grow(kinematic, n, args.batch) for n in sizes]
-    out["kinematic_exact"] = [grow(kinematic, n, 1) for n in sizes[:2]]
-    out["pd"] = [grow(pd, pd_nodes, 1), grow(pd, pd_nodes, args.batch)]
-    for row in out["kinematic_exact"] + out["kinematic"] + out["pd"]:
+    grow(kinematic, 300)  # warm up (imports, first calls) before anything is timed
+    grow(pd, 300)
+    print("1. RRST growth (construct_rrst's default, batch auto: exactly batch 1's tree)", flush=True)
+    repeats = {1000: 5, 10_000: 3, 100_000: 2}
+    out["kinematic"] = [grow(kinematic, n, keep=n <= 10_000, repeats=repeats.get(n, 1)) for n in sizes]
+    out["kinematic_batch1"] = [grow(kinematic, n, 1, keep=True) for n in sizes[:2]]
+    for exact, fast in zip(out["kinematic_batch1"], out["kinematic"], strict=False):
+        exact["identical_to_default"] = same_tree(exact.pop("tree"), fast.pop("tree"))
+    out["pd"] = grow(pd, pd_nodes, keep=True, repeats=3)
+    out["pd_batch1"] = grow(pd, pd_nodes, 1, keep=True)
+    out["pd_batch1"]["identical_to_default"] = same_tree(out["pd_batch1"].pop("tree"), out["pd"].pop("tree"))
+    rows = [*out["kinematic"], *out["kinematic_batch1"], out["pd"], out["pd_batch1"]]
+    for row, name in zip(rows, ["kinematic"] * (len(rows) - 2) + ["pd", "pd"], strict=True):
+        same = "" if "identical_to_default" not in row else f", tree identical: {row['identical_to_default']}"
         print(
-            f"   {row['nodes']:>8} nodes, batch {row['batch']:>4}: {row['nodes_per_second']:>9.0f} nodes/s "
-            f"({row['us_per_node']:.1f} us/node, marginal {row['marginal_us_per_node']:.1f})",
+            f"   {name:>9} {row['nodes']:>8} nodes, batch {row['batch']!s:>4}: {row['nodes_per_second']:>9.0f} "
+            f"nodes/s, {row['nodes_per_cpu_second']:>9.0f} per CPU s (marginal {row['marginal_us_per_node']:.1f} us, "
+            f"{row['marginal_cpu_us_per_node']:.1f} CPU us; redone {row['redone_extensions']}){same}",
             flush=True,
         )
     print("2. physics limit", flush=True)
-    out["physics"] = physics_limit(pd, pd_nodes)
+    out["physics"] = physics_limit(pd, pd_nodes, repeats=3)
     print(
-        f"   {out['physics']['extensions_per_second']:.0f} extensions/s "
+        f"   {out['physics']['extensions_per_second']:.0f} extensions/s, "
+        f"{out['physics']['extensions_per_cpu_second']:.0f} per CPU s "
         f"({out['physics']['steps_per_second'] / 1e6:.2f} M steps/s on {out['physics']['threads']} threads)"
     )
     print("3. OMPL", flush=True)
     try:
-        out["ompl_geometric"] = ompl_geometric(1.0 if args.quick else 3.0)
-        out["ompl_control"] = ompl_control(pd, 1.0 if args.quick else 3.0)
+        out["ompl_geometric"] = ompl_geometric([n for n in sizes if n <= 100_000], repeats=3)
+        out["ompl_control"] = ompl_control(pd, pd_nodes, repeats=2)
+        for row in out["ompl_geometric"]:
+            print(
+                f"   geometric RRT to {row['nodes']:>7} nodes: {row['nodes_per_second']:.0f} nodes/s, "
+                f"{row['nodes_per_cpu_second']:.0f} per CPU s"
+            )
         print(
-            f"   geometric RRT {out['ompl_geometric']['nodes_per_second']:.0f} nodes/s, "
-            f"control::RRT {out['ompl_control']['nodes_per_second']:.0f} nodes/s"
+            f"   control::RRT to {out['ompl_control']['nodes']} nodes: "
+            f"{out['ompl_control']['nodes_per_second']:.0f} nodes/s"
         )
     except ImportError:
         print('   OMPL is not installed: pip install ".[bench]"')
@@ -283,45 +417,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not args.skip_reproduction and not args.quick:
         print("5. the reproduction (15 + 15 runs, kinematic)", flush=True)
-        out["reproduction"] = [reproduction(1), reproduction("auto")]
-        for row in out["reproduction"]:
-            print(
-                f"   batch {row['batch']}: {row['seconds']:.1f} s for {row['runs']} runs "
-                f"({row['failed']} failed; tree path in the goal on {row['goal_rate']:.0%})"
-            )
+        out["reproduction"] = reproduction()
+        print(
+            f"   {out['reproduction']['command']}: {out['reproduction']['seconds']:.1f} s; table as committed: "
+            f"{out['reproduction']['table_matches_committed']}"
+        )
     print("6. memory", flush=True)
     out["memory"] = peak_memory(sizes[-1])
     print(
         f"   {out['memory']['nodes']} nodes: peak {out['memory']['peak_mb']:.1f} MB while growing, "
         f"tree arrays {out['memory']['tree_arrays_mb']:.1f} MB"
     )
+    out["machine"]["load_average_after"] = os.getloadavg()
 
-    pd_batched = out["pd"][1]["nodes_per_second"]
-    kin = {row["nodes"]: row for row in out["kinematic"]}
-    largest, smallest = max(kin), min(kin)
-    targets = {
-        "pd growth / physics limit (>= 0.70)": pd_batched / out["physics"]["extensions_per_second"],
-        # Marginal costs (the last tenth of the growth): the average of a small tree is
-        # inflated by start-up costs, which would flatter the ratio.
-        f"marginal cost per node at {largest:.0e} / at {smallest:.0e} nodes (<= 2)": kin[largest][
-            "marginal_us_per_node"
-        ]
-        / kin[smallest]["marginal_us_per_node"],
-        "peak MB of the largest tree (< 200)": out["memory"]["peak_mb"],
-    }
-    if 10000 in kin and largest > 10000:
-        targets[f"marginal cost per node at {largest:.0e} / at 1e+04 nodes"] = (
-            kin[largest]["marginal_us_per_node"] / kin[10000]["marginal_us_per_node"]
-        )
-    if "ompl_control" in out:
-        targets["pd growth / OMPL control::RRT (>= 2.5)"] = pd_batched / out["ompl_control"]["nodes_per_second"]
-        for n in sorted(kin):
-            targets[f"kinematic growth at {n:.0e} nodes / OMPL geometric RRT (>= 1)"] = (
-                kin[n]["nodes_per_second"] / out["ompl_geometric"]["nodes_per_second"]
-            )
-    if "reproduction" in out:
-        targets["reproduction seconds, batch 1 (< 60)"] = out["reproduction"][0]["seconds"]
-        targets["reproduction seconds, batch auto (< 60)"] = out["reproduction"][1]["seconds"]
+    targets = targets_of(out)
     out["targets"] = targets
     print("\ntargets")
     for name, value in targets.items():

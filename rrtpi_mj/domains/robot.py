@@ -302,10 +302,14 @@ class Robot(Domain):
 
     def reward_of(self, codes: np.ndarray) -> np.ndarray:
         """(B,) the reward of reaching states of these Terminal codes."""
-        rewards = np.full(len(codes), self.step_reward)
-        rewards[codes == _GOAL] = self.goal_reward
-        rewards[codes == _HAZARD] = self.hazard_reward
-        return rewards
+        return self._reward_table[np.asarray(codes, dtype=np.intp)]
+
+    @functools.cached_property
+    def _reward_table(self) -> np.ndarray:
+        """(3,) the reward of each Terminal code (NONE, GOAL, HAZARD)."""
+        table = np.full(max(_GOAL, _HAZARD) + 1, float(self.step_reward))
+        table[_GOAL], table[_HAZARD] = self.goal_reward, self.hazard_reward
+        return table
 
     def stop_at_regions(self, path: np.ndarray) -> Stop:
         """Where each motion ends: its first entry into a region, or its last state.
@@ -379,8 +383,19 @@ class Robot(Domain):
         grazed = np.where(hit & ~ok, entry.segment, -1)
         return next_states, codes, np.where(ok, entry.segment, -1), grazed
 
-    def extend(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> Transition:
+    @property
+    def noise_dim(self) -> int:
+        """Standard normal numbers one extension draws (the controller's; 0 when deterministic)."""
+        return int(getattr(self.controller, "noise_dim", 0))
+
+    def extend(
+        self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> Transition:
         """ExtendTowards for a batch (see ``Domain.extend``).
+
+        ``noise`` (B, noise_dim) gives each extension its own standard normals instead of
+        drawing them from ``rng`` (ConstructRRST does, so that its trees do not depend on
+        how it batches extensions).
 
         Next states come back normalised (wrapped angles in [low, high)). An extension is
         invalid (it never enters the tree) when its simulation diverged (the controller
@@ -391,7 +406,7 @@ class Robot(Domain):
         ``min_move``. Next states within the slack are clipped back in.
         """
         states = np.asarray(states, dtype=float)
-        path = self.controller.move(states, np.asarray(targets, dtype=float), rng)
+        path = self.controller.move(states, np.asarray(targets, dtype=float), rng, *(() if noise is None else (noise,)))
         # A diverged simulation (the controllers return NaN for it) is refused and counted;
         # its row is replaced by a motion that stays at its start, so nothing below sees NaN.
         diverged = ~np.all(np.isfinite(path), axis=(1, 2))
