@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+from sklearn import config_context
 from sklearn.base import clone
-from sklearn.tree import DecisionTreeRegressor
+from sklearn.tree import DecisionTreeRegressor, ExtraTreeRegressor
 
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.validation import positive_int
@@ -111,6 +113,179 @@ class FPEResult:
         return self.stopped == "tolerance"
 
 
+def _checked(experience: Experience) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """D's arrays as (n, d) float, (n, d) float, (n,) float and (n,) bool, checked.
+
+    Raises:
+        ConfigurationError: on an empty D, arrays of different lengths or states that are not
+            (n, d) arrays.
+    """
+    states = np.asarray(experience.states, dtype=float)
+    next_states = np.asarray(experience.next_states, dtype=float)
+    rewards = np.asarray(experience.rewards, dtype=float)
+    terminal = np.asarray(experience.terminal, dtype=bool)
+    if len(states) == 0:
+        raise ConfigurationError("Fitted Policy Evaluation needs at least one experience tuple")
+    if not (len(states) == len(next_states) == len(rewards) == len(terminal)):
+        raise ConfigurationError("experience arrays must have the same length")
+    if states.ndim != 2 or states.shape[1] == 0 or next_states.shape != states.shape:
+        raise ConfigurationError(
+            f"experience states and next states must both be (n, d) arrays with d >= 1, "
+            f"got {states.shape} and {next_states.shape}"
+        )
+    if rewards.shape != (len(states),) or terminal.shape != (len(states),):
+        raise ConfigurationError(
+            f"experience rewards and terminal flags must be (n,) arrays, got {rewards.shape} and {terminal.shape}"
+        )
+    return np.ascontiguousarray(states), np.ascontiguousarray(next_states), rewards, terminal
+
+
+def _distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of ``rows`` by bit pattern, and where each row went.
+
+    Rows are compared bit for bit (0.0 and -0.0 differ, as do NaNs with other payloads), so a
+    regressor's prediction at a distinct row is its prediction at every row it stands for.
+
+    Args:
+        rows: (m, d) float64, m >= 1.
+
+    Returns:
+        (u, d) the distinct rows (in an arbitrary fixed order) and (m,) the index into them of
+        each row: ``distinct[index]`` equals ``rows`` bit for bit.
+    """
+    keys = np.ascontiguousarray(rows, dtype=np.float64).view(np.uint64)
+    order = np.lexsort(keys.T[::-1])
+    ranked = keys[order]
+    starts = np.empty(len(rows), dtype=bool)
+    starts[0] = True
+    np.any(ranked[1:] != ranked[:-1], axis=1, out=starts[1:])
+    index = np.empty(len(rows), dtype=np.intp)
+    index[order] = np.cumsum(starts) - 1
+    return rows[order[starts]], index
+
+
+class _Regression:
+    """The regressions of FPE: a fresh regressor fitted to (s, targets), predicted at s and s'.
+
+    This is the plain way, for any scikit-learn regressor: ``clone(base).fit(states, targets)``
+    and one ``predict`` of [s; s'] (a prediction may depend on the batch it is made in: a
+    brute-force k-nearest-neighbours search computes distances by matrix products). The
+    subclasses give the same bits faster for scikit-learn's trees and forests, whose
+    prediction at a row depends on that row alone.
+
+    Args:
+        base: the regressor, with its seeds set.
+        states: (n, d) s.
+        both: (2 n, d) [s; s'].
+    """
+
+    def __init__(self, base: Any, states: np.ndarray, both: np.ndarray) -> None:
+        self.base = base
+        self.states = states
+        self.both = both
+
+    def fit(self, targets: np.ndarray) -> Any:
+        """A fresh regressor fitted to (s, targets)."""
+        return clone(self.base).fit(self.states, targets)
+
+    def predict(self, estimator: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) V at s and (n,) V at s', float64."""
+        values = ValueFunction(estimator)(self.both)
+        n = len(self.states)
+        return values[:n], values[n:]
+
+
+class _RowwiseRegression(_Regression):
+    """A regressor whose prediction at a row depends on that row alone: predicted once at the
+    distinct rows of [s; s'] (a tree's nodes: each s' is the s of its children's tuples),
+    cast to float32 once as sklearn casts X, then gathered."""
+
+    def __init__(self, base: Any, states: np.ndarray, both: np.ndarray, rows32: np.ndarray, index: np.ndarray) -> None:
+        super().__init__(base, states, both)
+        self.rows32 = rows32
+        self.at_states, self.at_next = index[: len(states)], index[len(states) :]
+
+    def predict_rows(self, estimator: Any) -> np.ndarray:
+        """(u,) V at the distinct rows, float64."""
+        raise NotImplementedError
+
+    def predict(self, estimator: Any) -> tuple[np.ndarray, np.ndarray]:
+        values = self.predict_rows(estimator)
+        return values[self.at_states], values[self.at_next]
+
+
+#: the plain (non-estimator) parameter types a fresh tree may share with ``base``: clone()
+#: would return these unchanged
+_IMMUTABLE = (type(None), bool, int, float, str, np.integer, np.floating)
+
+
+class _TreeRegression(_RowwiseRegression):
+    """A DecisionTreeRegressor or ExtraTreeRegressor, fitted and predicted as sklearn does
+    inside fit and predict, without its per-call checks.
+
+    The first fit goes through the full ``fit`` (checking the parameters, X and y once); the
+    later fits pass X already cast as sklearn casts it (float32) with ``check_input=False``
+    and skip the parameter checks, which only ever raise. Targets that are not finite go the
+    full way again, so that sklearn raises as it always did.
+    """
+
+    def __init__(self, base: Any, states: np.ndarray, both: np.ndarray, rows32: np.ndarray, index: np.ndarray) -> None:
+        super().__init__(base, states, both, rows32, index)
+        self.states32 = np.asarray(states, dtype=np.float32)  # check_array(X, dtype=np.float32)
+        params = base.get_params(deep=False)
+        self.params = params if all(isinstance(value, _IMMUTABLE) for value in params.values()) else None
+        self.checked = False
+
+    def fit(self, targets: np.ndarray) -> Any:
+        if not self.checked or not np.all(np.isfinite(targets)):
+            self.checked = True
+            return super().fit(targets)
+        estimator = clone(self.base) if self.params is None else type(self.base)(**self.params)
+        with config_context(skip_parameter_validation=True):
+            return estimator.fit(self.states32, targets, check_input=False)
+
+    def predict_rows(self, estimator: Any) -> np.ndarray:
+        return np.asarray(estimator.predict(self.rows32, check_input=False), dtype=np.float64)
+
+
+class _ForestRegression(_RowwiseRegression):
+    """A RandomForestRegressor or ExtraTreesRegressor: fitted the plain way, predicted as its
+    ``predict`` does with one job (the trees' predictions summed in order, then averaged),
+    without its per-call checks and thread pool."""
+
+    def predict_rows(self, estimator: Any) -> np.ndarray:
+        total = np.zeros(len(self.rows32), dtype=np.float64)
+        for tree in estimator.estimators_:
+            total += tree.predict(self.rows32, check_input=False)
+        total /= len(estimator.estimators_)
+        return total
+
+
+def _regression(base: Any, states: np.ndarray, both: np.ndarray) -> _Regression:
+    """The fastest way to fit and predict ``base`` that gives the plain way's bits.
+
+    The fast ways need exactly scikit-learn's classes (a subclass may override fit or
+    predict) and finite float32 rows (sklearn routes NaN through its missing-value support
+    and refuses infinities; the plain way keeps that behaviour).
+    """
+    kind = type(base)
+    trees = (DecisionTreeRegressor, ExtraTreeRegressor)
+    # A forest's class lives in sklearn.ensemble, imported by whoever made it (not by us:
+    # it takes longer to import than the rest of FPE's dependencies).
+    ensemble = sys.modules.get("sklearn.ensemble")
+    forests = () if ensemble is None else (ensemble.RandomForestRegressor, ensemble.ExtraTreesRegressor)
+    if kind not in trees + forests or (kind in trees and base.criterion == "poisson"):
+        return _Regression(base, states, both)  # poisson: sklearn's y checks need check_input
+    rows, index = _distinct_rows(both)
+    with np.errstate(over="ignore"):
+        rows32 = np.asarray(rows, dtype=np.float32)  # what sklearn's check_array makes of them
+    if not np.all(np.isfinite(rows32)):
+        return _Regression(base, states, both)
+    if kind in trees:
+        return _TreeRegression(base, states, both, rows32, index)
+    return _ForestRegression(base, states, both, rows32, index)
+
+
 def fitted_policy_evaluation(
     experience: Experience,
     *,
@@ -136,10 +311,18 @@ def fitted_policy_evaluation(
     With an averager whose partition is fixed, the change falls below any tolerance.
     ``tolerance=0, patience=None, max_iterations=500`` is the paper code's fixed count.
 
+    Cost: an iteration is one fit and one prediction. For scikit-learn's regression trees
+    and their forests, whose prediction at a state depends on that state alone, V is
+    predicted once per distinct state among s and s' (a tree's nodes: each s' is the s of its
+    children's tuples) and the checks sklearn repeats on every call are made once (X is cast
+    to float32 once, as sklearn casts it), so an iteration costs about one plain ``fit``.
+    Other regressors predict [s; s'] in one call. Every regressor gets the bits of the plain
+    loop: a fresh ``clone(regressor)`` fitted to (s, r + gamma V_k(s')) each iteration.
+
     Args:
         experience: D.
         gamma: the discount factor in [0, 1).
-        regressor: any scikit-learn regressor (cloned before every fit); default a regression
+        regressor: any scikit-learn regressor (a fresh clone fitted each iteration); default a regression
             tree with ``min_samples_split=30`` as in the paper's code.
         tolerance: the stopping threshold on the sup change of V on the samples, >= 0.
         max_iterations: the cap on regressions, >= 1.
@@ -153,14 +336,7 @@ def fitted_policy_evaluation(
     Raises:
         ConfigurationError: on an empty D or invalid options.
     """
-    states = np.asarray(experience.states, dtype=float)
-    next_states = np.asarray(experience.next_states, dtype=float)
-    rewards = np.asarray(experience.rewards, dtype=float)
-    terminal = np.asarray(experience.terminal, dtype=bool)
-    if len(states) == 0:
-        raise ConfigurationError("Fitted Policy Evaluation needs at least one experience tuple")
-    if not (len(states) == len(next_states) == len(rewards) == len(terminal)):
-        raise ConfigurationError("experience arrays must have the same length")
+    states, next_states, rewards, terminal = _checked(experience)
     if not 0 <= gamma < 1:
         raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
     if not (np.isfinite(tolerance) and tolerance >= 0):
@@ -172,23 +348,25 @@ def fitted_policy_evaluation(
     base = prepare_regressor(regressor, random_state)
 
     n = len(states)
-    both = np.concatenate([states, next_states])  # one predict call for V(s) and V(s')
-    value = initial if initial is not None else ValueFunction(None)
-    v_both = value(both)
+    both = np.concatenate([states, next_states])
+    v_both = (initial if initial is not None else ValueFunction(None))(both)
+    v_states, v_next = v_both[:n], v_both[n:]
+    regression = _regression(base, states, both)
     continuation = gamma * np.where(terminal, 0.0, 1.0) if mask_terminal else np.full(n, gamma)
     deltas: list[float] = []
     stopped = "cap"
     best_delta, since_best = np.inf, 0
+    estimator = None
     for _ in range(int(max_iterations)):
-        targets = rewards + continuation * v_both[n:]
+        targets = rewards + continuation * v_next
         try:
-            value = ValueFunction(clone(base).fit(states, targets))
-            new_both = value(both)
+            estimator = regression.fit(targets)
+            new_states, v_next = regression.predict(estimator)
         except ValueError as exc:  # e.g. KNeighborsRegressor(n_neighbors=1000) on 30 tuples
             raise ConfigurationError(f"regressor {base!r} cannot fit {n} experience tuples: {exc}") from exc
-        delta = float(np.max(np.abs(new_both[:n] - v_both[:n])))
+        delta = float(np.max(np.abs(new_states - v_states)))
         deltas.append(delta)
-        v_both = new_both
+        v_states = new_states
         if delta < tolerance:
             stopped = "tolerance"
             break
@@ -199,4 +377,4 @@ def fitted_policy_evaluation(
             if patience is not None and since_best >= patience:
                 stopped = "plateau"
                 break
-    return FPEResult(value=value, iterations=len(deltas), stopped=stopped, deltas=np.array(deltas))
+    return FPEResult(value=ValueFunction(estimator), iterations=len(deltas), stopped=stopped, deltas=np.array(deltas))

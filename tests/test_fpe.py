@@ -1,4 +1,5 @@
-"""Tests of Fitted Policy Evaluation on a deterministic chain with a closed-form value."""
+"""Tests of Fitted Policy Evaluation: a deterministic chain with a closed-form value, and the
+same bits as a plain fit/predict loop of Eq. 2 on RRST experience for several regressors."""
 
 from __future__ import annotations
 
@@ -6,17 +7,29 @@ import math
 
 import numpy as np
 import pytest
+from sklearn.base import BaseEstimator, RegressorMixin, clone
+from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
 from sklearn.linear_model import LinearRegression
-from sklearn.tree import DecisionTreeRegressor
+from sklearn.neighbors import KNeighborsRegressor
+from sklearn.tree import DecisionTreeRegressor, ExtraTreeRegressor
+from threadpoolctl import threadpool_limits
 
+from rrtpi_mj.domains import PuddleWorld
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import (
     Experience,
     FPEResult,
     ValueFunction,
+    _distinct_rows,
+    _ForestRegression,
+    _Regression,
+    _regression,
+    _TreeRegression,
     default_regressor,
     fitted_policy_evaluation,
+    prepare_regressor,
 )
+from rrtpi_mj.rrst import construct_rrst
 
 GAMMA = 0.9
 N = 10
@@ -315,3 +328,270 @@ def test_mismatched_experience_lengths():
     bad = exp._replace(rewards=exp.rewards[:-1])
     with pytest.raises(ConfigurationError, match="same length"):
         fitted_policy_evaluation(bad, gamma=0.9)
+
+
+# --- The fast FPE gives the plain loop's bits -------------------------------------------------
+#
+# The truth: Eq. 2 written as the plainest loop, with a fresh scikit-learn regressor each
+# iteration, predicted at s and at s' by two separate calls, and the stopping rule spelled out.
+
+
+def reference_fpe(
+    experience: Experience,
+    *,
+    gamma: float,
+    regressor,
+    random_state: int,
+    tolerance: float = 1e-3,
+    max_iterations: int = 500,
+    patience: int | None = 20,
+    mask_terminal: bool = True,
+    initial=None,
+    together: bool = False,
+):
+    """(V, iterations, stopped, deltas) of Eq. 2 iterated until the stopping rule.
+
+    ``together`` predicts V at s and s' in one call on [s; s'] instead of two.
+    """
+    states, next_states = np.asarray(experience.states, float), np.asarray(experience.next_states, float)
+    rewards, terminal = np.asarray(experience.rewards, float), np.asarray(experience.terminal, bool)
+    base = clone(regressor)
+    if "random_state" in base.get_params() and base.get_params()["random_state"] is None:
+        base.set_params(random_state=random_state)
+    v_s = np.zeros(len(states)) if initial is None else initial(states)
+    v_next = np.zeros(len(states)) if initial is None else initial(next_states)
+    deltas, stopped, model = [], "cap", None
+    for _ in range(max_iterations):
+        bootstrap = np.where(terminal, 0.0, v_next) if mask_terminal else v_next
+        model = clone(base).fit(states, rewards + gamma * bootstrap)
+        if together:
+            both = model.predict(np.concatenate([states, next_states]))
+            new_s, v_next = both[: len(states)], both[len(states) :]
+        else:
+            new_s, v_next = model.predict(states), model.predict(next_states)
+        deltas.append(float(np.max(np.abs(new_s - v_s))))
+        v_s = new_s
+        if deltas[-1] < tolerance:
+            stopped = "tolerance"
+            break
+        best = int(np.argmin(deltas))  # the first minimum: a tie is no new minimum
+        if patience is not None and len(deltas) - 1 - best >= patience:
+            stopped = "plateau"
+            break
+    return ValueFunction(model), len(deltas), stopped, np.array(deltas)
+
+
+@pytest.fixture(scope="module")
+def paper_trees():
+    """Experience of small trees on the paper preset: two plain RRSTs (kinematic, a first
+    iteration's uniform g) and an RRST* one (pd), whose s' are simulated ends, not node states."""
+    world = PuddleWorld.preset("paper", controller="kinematic")
+    pd = PuddleWorld.preset("paper", controller="pd")
+    trees = [
+        construct_rrst(world, uniform(world), nodes, np.random.default_rng(seed))[0]
+        for nodes, seed in ((500, 0), (1000, 1))
+    ]
+    trees.append(construct_rrst(pd, uniform(pd), 300, np.random.default_rng(2), rewire=True)[0])
+    assert trees[-1].arrivals is not None and not np.array_equal(trees[-1].arrivals, trees[-1].states)
+    axes = [np.linspace(lo - 1, hi + 1, 61) for lo, hi in zip(world.space.low, world.space.high, strict=True)]
+    grid = np.stack(np.meshgrid(*axes), -1).reshape(-1, world.space.dim)
+    return world, [tree.experience() for tree in trees], grid
+
+
+def uniform(world):
+    return lambda n, rng: world.space.sample_uniform(n, rng)
+
+
+REGRESSORS = {
+    "paper-tree": lambda: None,
+    "extra-trees": lambda: ExtraTreesRegressor(n_estimators=4, min_samples_split=30, n_jobs=1),
+    "random-forest": lambda: RandomForestRegressor(n_estimators=2, min_samples_leaf=5, n_jobs=1),
+    "knn": lambda: KNeighborsRegressor(n_neighbors=7),
+}
+
+
+def assert_same_fpe(result: FPEResult, truth, points: list[np.ndarray]) -> None:
+    value, iterations, stopped, deltas = truth
+    assert (result.iterations, result.stopped) == (iterations, stopped)
+    np.testing.assert_array_equal(result.deltas, deltas)  # bit for bit, not approximately
+    for x in points:
+        assert result.value(x).tobytes() == value(x).tobytes()
+
+
+@pytest.mark.parametrize("name", list(REGRESSORS))
+def test_same_bits_as_the_plain_loop_first_and_warm_started(paper_trees, name):
+    world, experiences, grid = paper_trees
+    make = REGRESSORS[name]
+    regressor = default_regressor() if make() is None else make()
+    options = dict(gamma=world.gamma, max_iterations=40)
+    previous = previous_truth = None
+    for seed, experience in enumerate(experiences):
+        points = [experience.states, experience.next_states, grid]
+        # A first iteration (V_0 = 0), then one warm-started from the previous tree's V.
+        result = fitted_policy_evaluation(experience, regressor=make(), random_state=seed, **options)
+        truth = reference_fpe(experience, regressor=regressor, random_state=seed, **options)
+        assert_same_fpe(result, truth, points)
+        if previous is not None:
+            ours = dict(regressor=make(), random_state=seed, initial=previous, **options)
+            theirs = dict(regressor=regressor, random_state=seed, initial=previous_truth, **options)
+            assert_same_fpe(fitted_policy_evaluation(experience, **ours), reference_fpe(experience, **theirs), points)
+        previous, previous_truth = result.value, truth[0]
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        dict(tolerance=0.0, patience=None, max_iterations=25),  # the paper code's fixed count
+        dict(mask_terminal=False, max_iterations=40),
+        dict(tolerance=1e-3, patience=3),
+    ],
+)
+def test_same_bits_under_every_stopping_rule(paper_trees, options):
+    world, experiences, grid = paper_trees
+    experience = experiences[1]
+    result = fitted_policy_evaluation(experience, gamma=world.gamma, random_state=4, **options)
+    truth = reference_fpe(experience, gamma=world.gamma, regressor=default_regressor(), random_state=4, **options)
+    assert_same_fpe(result, truth, [experience.states, grid])
+    # The final regression tree itself is the plain loop's.
+    ours, theirs = result.value.estimator.tree_, truth[0].estimator.tree_
+    for field in ("feature", "threshold", "children_left", "children_right", "value", "n_node_samples"):
+        np.testing.assert_array_equal(getattr(ours, field), getattr(theirs, field))
+
+
+def test_the_identity_tests_cover_the_fast_paths(paper_trees):
+    # Otherwise the tests above could pass through the plain path alone.
+    world, experiences, _ = paper_trees
+    states = np.asarray(experiences[0].states)
+    rows = np.concatenate([states, experiences[0].next_states])
+    kinds = {name: type(_regression(prepare_regressor(make(), 0), states, rows)) for name, make in REGRESSORS.items()}
+    assert kinds["paper-tree"] is _TreeRegression
+    assert kinds["extra-trees"] is _ForestRegression and kinds["random-forest"] is _ForestRegression
+    assert kinds["knn"] is _Regression
+
+    # A subclass may override fit or predict: it takes the plain path.
+    class MyTree(DecisionTreeRegressor):
+        pass
+
+    assert type(_regression(prepare_regressor(MyTree(), 0), states, rows)) is _Regression
+
+
+def test_a_batch_dependent_regressor_predicts_s_and_next_together():
+    # A brute-force neighbour search computes distances by matrix products, whose last bits
+    # (and so near-tied neighbours) depend on the batch: the plain way predicts [s; s'] in one
+    # call, as FPE always did.
+    rng = np.random.default_rng(8)
+    states = np.round(rng.uniform(0, 10, size=(200, 2)), 1)
+    next_states = np.round(np.clip(states + rng.normal(size=(200, 2)), 0, 10), 1)
+    exp = Experience(states, next_states, rng.normal(size=200), rng.random(200) < 0.05)
+    regressor = KNeighborsRegressor(n_neighbors=4, algorithm="brute", weights="distance")
+    with threadpool_limits(1):  # its OpenMP threads only wait for each other on tiny batches
+        result = fitted_policy_evaluation(exp, gamma=0.9, regressor=regressor, max_iterations=15)
+        truth = reference_fpe(exp, gamma=0.9, regressor=regressor, random_state=0, max_iterations=15, together=True)
+    assert_same_fpe(result, truth, [states, next_states])
+
+
+class SignOfZero(RegressorMixin, BaseEstimator):
+    """Mean target, plus 1 where the first coordinate has its sign bit set (so -0.0 is not 0.0)."""
+
+    def fit(self, X, y):
+        self.mean_ = float(np.mean(y))
+        return self
+
+    def predict(self, X):
+        return self.mean_ + np.signbit(np.asarray(X)[:, 0])
+
+
+def test_states_are_told_apart_by_their_bits():
+    # Four tuples between (0, 0), (-0, 0), (1, 0): a value-based dedup would merge -0.0 and 0.0.
+    states = np.array([[0.0, 0.0], [-0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    next_states = np.array([[-0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [-0.0, 0.0]])
+    exp = Experience(states, next_states, np.array([1.0, 2.0, 3.0, 5.0]), np.zeros(4, bool))
+    result = fitted_policy_evaluation(exp, gamma=0.5, regressor=SignOfZero(), max_iterations=30)
+    truth = reference_fpe(exp, gamma=0.5, regressor=SignOfZero(), random_state=0, max_iterations=30)
+    assert_same_fpe(result, truth, [states, next_states])
+    assert result.value(states[:1])[0] != result.value(states[1:2])[0]
+
+
+def test_distinct_rows_against_brute_force():
+    rng = np.random.default_rng(0)
+    rows = rng.integers(0, 4, size=(500, 3)).astype(float)
+    rows[rng.random(rows.shape) < 0.2] = -0.0
+    rows[rng.random(rows.shape) < 0.05] = np.nan
+    rows[7, 1] = np.frombuffer(np.uint64(0x7FF8000000000123).tobytes(), np.float64)[0]  # another NaN
+    distinct, index = _distinct_rows(rows)
+    assert distinct[index].tobytes() == rows.tobytes()
+    truth = {row.tobytes() for row in rows}
+    assert len(distinct) == len(truth) == len({row.tobytes() for row in distinct})
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_targets_that_overflow_later_are_refused_as_sklearn_refuses_them():
+    # Iteration 1 fits finite targets; iteration 2's r + gamma V overflows to infinity, which
+    # sklearn refuses only when it checks its input (the fast path skips those checks).
+    exp = chain()._replace(rewards=np.full(N, 1e308), terminal=np.zeros(N, bool))
+    for regressor in (None, ExtraTreesRegressor(n_estimators=2), KNeighborsRegressor(n_neighbors=2)):
+        with pytest.raises(ConfigurationError, match="cannot fit 10 experience tuples.*infinity"):
+            fitted_policy_evaluation(exp, gamma=0.99, regressor=regressor)
+
+
+def test_nan_rewards_are_refused():
+    exp = chain()._replace(rewards=np.where(np.arange(N) == 3, np.nan, -1.0))
+    with pytest.raises(ConfigurationError, match="cannot fit 10 experience tuples.*NaN"):
+        fitted_policy_evaluation(exp, gamma=0.9)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_states_beyond_float32_are_refused_as_sklearn_refuses_them():
+    exp = chain()._replace(next_states=chain().next_states * 1e39)
+    with pytest.raises(ConfigurationError, match="cannot fit 10 experience tuples.*too large"):
+        fitted_policy_evaluation(exp, gamma=0.9)
+
+
+def test_missing_values_in_states_go_sklearns_way():
+    # sklearn's trees accept NaN (its missing-value support); the result is the plain loop's.
+    rng = np.random.default_rng(3)
+    states = rng.uniform(0, 10, size=(300, 2))
+    states[rng.random(300) < 0.1, 0] = np.nan
+    next_states = np.roll(states, -1, axis=0)
+    exp = Experience(states, next_states, rng.normal(size=300), rng.random(300) < 0.05)
+    result = fitted_policy_evaluation(exp, gamma=0.9, regressor=exact_tree(), random_state=1, max_iterations=30)
+    truth = reference_fpe(exp, gamma=0.9, regressor=exact_tree(), random_state=1, max_iterations=30)
+    assert_same_fpe(result, truth, [states, next_states])
+
+
+@pytest.mark.parametrize(
+    "regressor",
+    [
+        DecisionTreeRegressor(criterion="poisson", min_samples_split=5),  # sklearn checks y > 0 itself
+        DecisionTreeRegressor(min_samples_split=5, random_state=np.random.RandomState(2)),  # cloned each fit
+        DecisionTreeRegressor(min_samples_split=5, monotonic_cst=[1, 0]),  # a list parameter
+        ExtraTreeRegressor(min_samples_split=5),
+    ],
+    ids=["poisson", "random-state-object", "monotonic", "extra-tree"],
+)
+def test_other_tree_settings_give_the_plain_loops_bits(regressor):
+    rng = np.random.default_rng(5)
+    states = rng.uniform(0, 10, size=(200, 2))
+    next_states = np.clip(states + rng.normal(size=(200, 2)), 0, 10)
+    exp = Experience(states, next_states, rng.uniform(1, 2, size=200), rng.random(200) < 0.1)
+    result = fitted_policy_evaluation(exp, gamma=0.9, regressor=regressor, random_state=6, max_iterations=20)
+    truth = reference_fpe(exp, gamma=0.9, regressor=regressor, random_state=6, max_iterations=20)
+    assert_same_fpe(result, truth, [states, next_states])
+
+
+def test_poisson_with_negative_rewards_is_refused():
+    with pytest.raises(ConfigurationError, match="cannot fit.*negative"):
+        fitted_policy_evaluation(chain(), gamma=0.9, regressor=DecisionTreeRegressor(criterion="poisson"))
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(states=np.arange(N, dtype=float)), r"\(n, d\) arrays"),
+        (dict(next_states=np.zeros((N, 3))), r"\(n, d\) arrays"),
+        (dict(rewards=np.zeros((N, 1))), r"\(n,\) arrays"),
+    ],
+)
+def test_experience_shapes_are_checked(change, match):
+    with pytest.raises(ConfigurationError, match=match):
+        fitted_policy_evaluation(chain()._replace(**change), gamma=0.9)
