@@ -1,0 +1,228 @@
+#!/usr/bin/env python
+"""FPE's seconds per iteration against one plain fit, before and after, in one run.
+
+    python scripts/bench_fpe.py [--nodes 3000 15000] [--regressor tree] [--repeat 3] [--profile]
+
+The data are RRTPI's own on the paper preset (kinematic): for each size, the first two
+iterations of ``RRTPI(world, nodes, seed=0)``, so one FPE starts from V = 0 on a tree grown
+from the uniform g and one is warm-started from that V on a tree grown from g ~ V. On each,
+FPE runs with RRTPI's settings and random_state, timed three ways on the same data:
+
+- before: the plain loop FPE used to be (kept below as ``plain_fpe``: a ``clone()`` of the
+  regressor fitted each iteration, one checked ``predict`` of [s; s']);
+- after: ``rrtpi_mj.fpe.fitted_policy_evaluation``;
+- one plain fit: ``regressor.fit(s, targets)`` (scikit-learn's checks included, no clone),
+  timed as the fits of every iteration's targets in a row, per iteration.
+
+Both FPEs must give the same iterations, stop reason, changes and V bit for bit (at the
+tree's states and on a grid), or the script fails. ``--profile`` adds cProfile's breakdown of
+each FPE's time per iteration. Timings on a shared machine are noisy: read the ratios, which
+come from the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import functools
+import pstats
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from sklearn.base import clone
+
+from rrtpi_mj.domains import PuddleWorld
+from rrtpi_mj.fpe import Experience, ValueFunction, fitted_policy_evaluation, prepare_regressor
+from rrtpi_mj.rrtpi import RRTPI
+
+
+def plain_fpe(
+    experience: Experience,
+    *,
+    gamma: float,
+    regressor: Any | None = None,
+    tolerance: float = 1e-3,
+    max_iterations: int = 500,
+    patience: int | None = 20,
+    mask_terminal: bool = True,
+    initial: ValueFunction | None = None,
+    random_state: int | None = None,
+    record: list[np.ndarray] | None = None,
+) -> tuple[ValueFunction, int, str, np.ndarray]:
+    """FPE as it was before this benchmark's change (the reference): (V, iterations, stopped, deltas).
+
+    ``record`` receives each iteration's targets."""
+    states = np.asarray(experience.states, dtype=float)
+    next_states = np.asarray(experience.next_states, dtype=float)
+    rewards = np.asarray(experience.rewards, dtype=float)
+    terminal = np.asarray(experience.terminal, dtype=bool)
+    base = prepare_regressor(regressor, random_state)
+    n = len(states)
+    both = np.concatenate([states, next_states])
+    value = initial if initial is not None else ValueFunction(None)
+    v_both = value(both)
+    continuation = gamma * np.where(terminal, 0.0, 1.0) if mask_terminal else np.full(n, gamma)
+    deltas: list[float] = []
+    stopped = "cap"
+    best_delta, since_best = np.inf, 0
+    for _ in range(int(max_iterations)):
+        targets = rewards + continuation * v_both[n:]
+        if record is not None:
+            record.append(targets)
+        value = ValueFunction(clone(base).fit(states, targets))
+        new_both = value(both)
+        delta = float(np.max(np.abs(new_both[:n] - v_both[:n])))
+        deltas.append(delta)
+        v_both = new_both
+        if delta < tolerance:
+            stopped = "tolerance"
+            break
+        if delta < best_delta:
+            best_delta, since_best = delta, 0
+        else:
+            since_best += 1
+            if patience is not None and since_best >= patience:
+                stopped = "plateau"
+                break
+    return value, len(deltas), stopped, np.array(deltas)
+
+
+def make_regressor(name: str) -> Any:
+    if name == "tree":
+        return None  # the paper's (rrtpi_mj.fpe.default_regressor)
+    if name == "extra-trees":
+        from sklearn.ensemble import ExtraTreesRegressor
+
+        return ExtraTreesRegressor(n_estimators=10, min_samples_split=30, n_jobs=1)  # the "extra-trees" method's
+    if name == "knn":
+        from sklearn.neighbors import KNeighborsRegressor
+
+        return KNeighborsRegressor(n_neighbors=10)
+    raise SystemExit(f"unknown regressor {name!r}")
+
+
+def cases(world: PuddleWorld, nodes: int, regressor: Any) -> list[tuple[str, Experience, dict]]:
+    """The first and the warm-started FPE of RRTPI's first two iterations: (label, D, options)."""
+    planner = RRTPI(world, nodes, seed=0, regressor=regressor)
+    result = planner.run(2)
+    out = []
+    for it, tree in enumerate(result.trees, start=1):
+        options = dict(
+            gamma=planner.gamma,
+            regressor=regressor,
+            tolerance=planner.tolerance,
+            max_iterations=planner.max_fpe_iterations,
+            patience=planner.fpe_patience,
+            mask_terminal=planner.mask_terminal,
+            initial=result.values[it - 2] if it > 1 else None,
+            random_state=int(planner._streams(it)[2].generate_state(1)[0] >> 1),
+        )
+        out.append((f"{nodes} nodes, " + ("first (V0 = 0)" if it == 1 else "warm-started"), tree.experience(), options))
+    return out
+
+
+def check_same(after, before, points: list[np.ndarray]) -> None:
+    value, iterations, stopped, deltas = before
+    assert (after.iterations, after.stopped) == (iterations, stopped), "iterations or stop reason differ"
+    assert after.deltas.tobytes() == deltas.tobytes(), "the changes differ"
+    for x in points:
+        assert after.value(x).tobytes() == value(x).tobytes(), "V differs"
+
+
+def best_seconds(run: Callable[[], Any], repeat: int) -> tuple[float, Any]:
+    """The least wall time of ``repeat`` runs (the run least disturbed by other load), and its output."""
+    times, out = [], None
+    for _ in range(repeat):
+        started = time.perf_counter()
+        out = run()
+        times.append(time.perf_counter() - started)
+    return min(times), out
+
+
+def fit_each(regressor: Any, experience: Experience, targets: list[np.ndarray]) -> None:
+    """Fit ``regressor`` to each of ``targets`` in turn: the fits FPE makes, and nothing else."""
+    for y in targets:
+        regressor.fit(experience.states, y)
+
+
+def breakdown(run: Callable[[], Any], iterations: int) -> dict[str, float]:
+    """cProfile's milliseconds per iteration: the scikit-learn calls FPE makes, by kind."""
+    profile = cProfile.Profile()
+    profile.enable()
+    run()
+    profile.disable()
+    stats = pstats.Stats(profile).stats  # type: ignore[attr-defined]
+    ours = ("rrtpi_mj/fpe.py", "bench_fpe.py")
+    parts = dict.fromkeys(["fit", "predict", "clone", "other calls into scikit-learn"], 0.0)
+    total = build = checks = distinct = 0.0
+    for (path, _, name), (_, _, own, cumulative, callers) in stats.items():
+        total += own
+        if path.endswith("sklearn/tree/_classes.py") and name == "_fit":
+            build += own  # the Cython builder runs inside _fit
+        if path.endswith("sklearn/utils/validation.py") and name == "validate_data":
+            checks += cumulative
+        if name == "_distinct_rows":
+            distinct += cumulative
+        if "sklearn" not in path:
+            continue
+        # time in scikit-learn entered from FPE's own code (not from sklearn itself)
+        from_us = sum(c[3] for (caller_path, _, _), c in callers.items() if caller_path.endswith(ours))
+        kind = {"wrapper": "fit", "fit": "fit", "predict": "predict", "clone": "clone"}.get(name)
+        parts[kind or "other calls into scikit-learn"] += from_us
+    parts["distinct states (once per FPE)"] = distinct
+    parts["the rest (targets, stopping rule, copies)"] = total - sum(parts.values())
+    parts["total"] = total
+    parts["in fit and predict: the tree build (Cython)"] = build
+    parts["in fit and predict: input checks (validate_data)"] = checks
+    return {key: 1e3 * value / iterations for key, value in parts.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--nodes", type=int, nargs="+", default=[3000, 15000], help="tree sizes (default 3000 15000)")
+    parser.add_argument("--regressor", default="tree", help="tree (the paper's), extra-trees or knn")
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs of each FPE (the least counts)")
+    parser.add_argument("--profile", action="store_true", help="also print cProfile's breakdown")
+    args = parser.parse_args()
+    world = PuddleWorld.preset("paper", controller="kinematic")
+    axes = [np.linspace(lo, hi, 101) for lo, hi in zip(world.space.low, world.space.high, strict=True)]
+    grid = np.stack(np.meshgrid(*axes), -1).reshape(-1, world.space.dim)
+    regressor = make_regressor(args.regressor)
+    print(f"regressor: {args.regressor}; times are the best of {args.repeat} interleaved runs", flush=True)
+    header = f"{'case':<32} {'FPE its':>7} {'before ms/it':>12} {'after ms/it':>11} {'one fit ms':>10}"
+    print(header + f" {'before/fit':>10} {'after/fit':>9} {'speed-up':>8}")
+    profiles = []
+    for nodes in args.nodes:
+        for label, experience, options in cases(world, nodes, regressor):
+            before_run = functools.partial(plain_fpe, experience, **options)
+            after_run = functools.partial(fitted_policy_evaluation, experience, **options)
+            targets: list[np.ndarray] = []
+            before = plain_fpe(experience, **options, record=targets)
+            after = after_run()
+            check_same(after, before, [experience.states, experience.next_states, grid])
+            plain_fits = functools.partial(
+                fit_each, prepare_regressor(regressor, options["random_state"]), experience, targets
+            )
+            # interleaved, so that a change in the machine's load hits all three alike
+            runs = (before_run, after_run, plain_fits)
+            times = np.array([[best_seconds(run, 1)[0] for run in runs] for _ in range(args.repeat)])
+            its = after.iterations
+            b, a, fit = times.min(axis=0) / its
+            print(
+                f"{label:<32} {its:>7} {1e3 * b:>12.2f} {1e3 * a:>11.2f} {1e3 * fit:>10.2f} "
+                f"{b / fit:>9.2f}x {a / fit:>8.2f}x {b / a:>7.2f}x",
+                flush=True,
+            )
+            if args.profile:
+                profiles.append((label, breakdown(before_run, its), breakdown(after_run, its)))
+    for label, before_p, after_p in profiles:
+        print(f"\ncProfile, {label}: ms per iteration")
+        print(f"  {'':<50} {'before':>8} {'after':>8}")
+        for key in before_p:
+            print(f"  {key:<50} {before_p[key]:>8.2f} {after_p[key]:>8.2f}")
+
+
+if __name__ == "__main__":
+    main()
