@@ -16,8 +16,8 @@ FPE runs with RRTPI's settings and random_state, timed three ways on the same da
 
 Both FPEs must give the same iterations, stop reason, changes and V bit for bit (at the
 tree's states and on a grid), or the script fails. ``--profile`` adds cProfile's breakdown of
-each FPE's time per iteration. Timings on a shared machine are noisy: read the ratios, which
-come from the same run.
+each FPE's time per iteration (wall time, inflated by cProfile's overhead on Python calls).
+Timings on a shared machine are noisy: read the ratios, which come from the same run.
 """
 
 from __future__ import annotations
@@ -131,13 +131,17 @@ def check_same(after, before, points: list[np.ndarray]) -> None:
         assert after.value(x).tobytes() == value(x).tobytes(), "V differs"
 
 
-def best_seconds(run: Callable[[], Any], repeat: int) -> tuple[float, Any]:
-    """The least wall time of ``repeat`` runs (the run least disturbed by other load), and its output."""
+CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
+
+
+def best_seconds(run: Callable[[], Any], repeat: int, clock: str = "cpu") -> tuple[float, Any]:
+    """The least time of ``repeat`` runs (the run least disturbed by other load), and its output."""
     times, out = [], None
+    now = CLOCKS[clock]
     for _ in range(repeat):
-        started = time.perf_counter()
+        started = now()
         out = run()
-        times.append(time.perf_counter() - started)
+        times.append(now() - started)
     return min(times), out
 
 
@@ -185,12 +189,19 @@ def main() -> None:
     parser.add_argument("--regressor", default="tree", help="tree (the paper's), extra-trees or knn")
     parser.add_argument("--repeat", type=int, default=3, help="timed runs of each FPE (the least counts)")
     parser.add_argument("--profile", action="store_true", help="also print cProfile's breakdown")
+    parser.add_argument(
+        "--clock",
+        choices=sorted(CLOCKS),
+        default="cpu",
+        help="cpu: this process's CPU seconds (default: FPE is single-threaded, and CPU time is what "
+        "other load on a shared machine disturbs least); wall: wall seconds",
+    )
     args = parser.parse_args()
     world = PuddleWorld.preset("paper", controller="kinematic")
     axes = [np.linspace(lo, hi, 101) for lo, hi in zip(world.space.low, world.space.high, strict=True)]
     grid = np.stack(np.meshgrid(*axes), -1).reshape(-1, world.space.dim)
     regressor = make_regressor(args.regressor)
-    print(f"regressor: {args.regressor}; times are the best of {args.repeat} interleaved runs", flush=True)
+    print(f"regressor: {args.regressor}; {args.clock} times, the best of {args.repeat} interleaved runs", flush=True)
     header = f"{'case':<32} {'FPE its':>7} {'before ms/it':>12} {'after ms/it':>11} {'one fit ms':>10}"
     print(header + f" {'before/fit':>10} {'after/fit':>9} {'speed-up':>8}")
     profiles = []
@@ -207,7 +218,7 @@ def main() -> None:
             )
             # interleaved, so that a change in the machine's load hits all three alike
             runs = (before_run, after_run, plain_fits)
-            times = np.array([[best_seconds(run, 1)[0] for run in runs] for _ in range(args.repeat)])
+            times = np.array([[best_seconds(run, 1, args.clock)[0] for run in runs] for _ in range(args.repeat)])
             its = after.iterations
             b, a, fit = times.min(axis=0) / its
             print(

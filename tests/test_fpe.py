@@ -413,7 +413,7 @@ REGRESSORS = {
 def assert_same_fpe(result: FPEResult, truth, points: list[np.ndarray]) -> None:
     value, iterations, stopped, deltas = truth
     assert (result.iterations, result.stopped) == (iterations, stopped)
-    np.testing.assert_array_equal(result.deltas, deltas)  # bit for bit, not approximately
+    assert result.deltas.tobytes() == deltas.tobytes()  # bit for bit, not approximately
     for x in points:
         assert result.value(x).tobytes() == value(x).tobytes()
 
