@@ -16,7 +16,7 @@ FPE runs with RRTPI's settings and random_state, timed three ways on the same da
 
 Both FPEs must give the same iterations, stop reason, changes and V bit for bit (at the
 tree's states and on a grid), or the script fails. ``--profile`` adds cProfile's breakdown of
-each FPE's time per iteration (wall time, inflated by cProfile's overhead on Python calls).
+each FPE's time per iteration (inflated by cProfile's overhead on every Python call).
 Timings on a shared machine are noisy: read the ratios, which come from the same run.
 """
 
@@ -151,9 +151,9 @@ def fit_each(regressor: Any, experience: Experience, targets: list[np.ndarray]) 
         regressor.fit(experience.states, y)
 
 
-def breakdown(run: Callable[[], Any], iterations: int) -> dict[str, float]:
+def breakdown(run: Callable[[], Any], iterations: int, clock: str = "cpu") -> dict[str, float]:
     """cProfile's milliseconds per iteration: the scikit-learn calls FPE makes, by kind."""
-    profile = cProfile.Profile()
+    profile = cProfile.Profile(CLOCKS[clock])
     profile.enable()
     run()
     profile.disable()
@@ -183,7 +183,52 @@ def breakdown(run: Callable[[], Any], iterations: int) -> dict[str, float]:
     return {key: 1e3 * value / iterations for key, value in parts.items()}
 
 
-def main() -> None:
+def measure(
+    world: PuddleWorld,
+    label: str,
+    experience: Experience,
+    options: dict,
+    *,
+    repeat: int = 3,
+    clock: str = "cpu",
+    profile: bool = False,
+) -> dict[str, Any]:
+    """One case: seconds per iteration before and after and of the plain fits, checked bit for bit."""
+    axes = [np.linspace(lo, hi, 101) for lo, hi in zip(world.space.low, world.space.high, strict=True)]
+    grid = np.stack(np.meshgrid(*axes), -1).reshape(-1, world.space.dim)
+    before_run = functools.partial(plain_fpe, experience, **options)
+    after_run = functools.partial(fitted_policy_evaluation, experience, **options)
+    targets: list[np.ndarray] = []
+    before = plain_fpe(experience, **options, record=targets)
+    after = after_run()
+    check_same(after, before, [experience.states, experience.next_states, grid])
+    plain_fits = functools.partial(
+        fit_each, prepare_regressor(options["regressor"], options["random_state"]), experience, targets
+    )
+    # interleaved, so that a change in the machine's load hits all three alike
+    runs = (before_run, after_run, plain_fits)
+    times = np.array([[best_seconds(run, 1, clock)[0] for run in runs] for _ in range(repeat)])
+    its = after.iterations
+    b, a, fit = times.min(axis=0) / its
+    row: dict[str, Any] = {
+        "case": label,
+        "samples": len(experience.states),
+        "iterations": its,
+        "stopped": after.stopped,
+        "before_seconds_per_iteration": b,
+        "after_seconds_per_iteration": a,
+        "plain_fit_seconds": fit,
+        "before_ratio": b / fit,
+        "after_ratio": a / fit,
+        "speed_up": b / a,
+    }
+    if profile:
+        row["profile_before"] = breakdown(before_run, its, clock)
+        row["profile_after"] = breakdown(after_run, its, clock)
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--nodes", type=int, nargs="+", default=[3000, 15000], help="tree sizes (default 3000 15000)")
     parser.add_argument("--regressor", default="tree", help="tree (the paper's), extra-trees or knn")
@@ -196,44 +241,30 @@ def main() -> None:
         help="cpu: this process's CPU seconds (default: FPE is single-threaded, and CPU time is what "
         "other load on a shared machine disturbs least); wall: wall seconds",
     )
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     world = PuddleWorld.preset("paper", controller="kinematic")
-    axes = [np.linspace(lo, hi, 101) for lo, hi in zip(world.space.low, world.space.high, strict=True)]
-    grid = np.stack(np.meshgrid(*axes), -1).reshape(-1, world.space.dim)
     regressor = make_regressor(args.regressor)
     print(f"regressor: {args.regressor}; {args.clock} times, the best of {args.repeat} interleaved runs", flush=True)
     header = f"{'case':<32} {'FPE its':>7} {'before ms/it':>12} {'after ms/it':>11} {'one fit ms':>10}"
     print(header + f" {'before/fit':>10} {'after/fit':>9} {'speed-up':>8}")
-    profiles = []
+    rows = []
     for nodes in args.nodes:
         for label, experience, options in cases(world, nodes, regressor):
-            before_run = functools.partial(plain_fpe, experience, **options)
-            after_run = functools.partial(fitted_policy_evaluation, experience, **options)
-            targets: list[np.ndarray] = []
-            before = plain_fpe(experience, **options, record=targets)
-            after = after_run()
-            check_same(after, before, [experience.states, experience.next_states, grid])
-            plain_fits = functools.partial(
-                fit_each, prepare_regressor(regressor, options["random_state"]), experience, targets
-            )
-            # interleaved, so that a change in the machine's load hits all three alike
-            runs = (before_run, after_run, plain_fits)
-            times = np.array([[best_seconds(run, 1, args.clock)[0] for run in runs] for _ in range(args.repeat)])
-            its = after.iterations
-            b, a, fit = times.min(axis=0) / its
+            row = measure(world, label, experience, options, repeat=args.repeat, clock=args.clock, profile=args.profile)
+            rows.append(row)
             print(
-                f"{label:<32} {its:>7} {1e3 * b:>12.2f} {1e3 * a:>11.2f} {1e3 * fit:>10.2f} "
-                f"{b / fit:>9.2f}x {a / fit:>8.2f}x {b / a:>7.2f}x",
+                f"{label:<32} {row['iterations']:>7} {1e3 * row['before_seconds_per_iteration']:>12.2f} "
+                f"{1e3 * row['after_seconds_per_iteration']:>11.2f} {1e3 * row['plain_fit_seconds']:>10.2f} "
+                f"{row['before_ratio']:>9.2f}x {row['after_ratio']:>8.2f}x {row['speed_up']:>7.2f}x",
                 flush=True,
             )
-            if args.profile:
-                profiles.append((label, breakdown(before_run, its), breakdown(after_run, its)))
-    for label, before_p, after_p in profiles:
-        print(f"\ncProfile, {label}: ms per iteration")
+    for row in rows if args.profile else []:
+        print(f"\ncProfile ({args.clock} time), {row['case']}: ms per iteration")
         print(f"  {'':<50} {'before':>8} {'after':>8}")
-        for key in before_p:
-            print(f"  {key:<50} {before_p[key]:>8.2f} {after_p[key]:>8.2f}")
+        for key, value in row["profile_before"].items():
+            print(f"  {key:<50} {value:>8.2f} {row['profile_after'][key]:>8.2f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -3,7 +3,9 @@ same bits as a plain fit/predict loop of Eq. 2 on RRST experience for several re
 
 from __future__ import annotations
 
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -595,3 +597,15 @@ def test_poisson_with_negative_rewards_is_refused():
 def test_experience_shapes_are_checked(change, match):
     with pytest.raises(ConfigurationError, match=match):
         fitted_policy_evaluation(chain()._replace(**change), gamma=0.9)
+
+
+def test_bench_fpe_script_runs_and_checks_its_bits(capsys):
+    # scripts/bench_fpe.py measures (not tested here); it also asserts the two FPEs agree.
+    path = Path(__file__).resolve().parents[1] / "scripts" / "bench_fpe.py"
+    spec = importlib.util.spec_from_file_location("bench_fpe", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main(["--nodes", "150", "--repeat", "1", "--profile"]) == 0
+    out = capsys.readouterr().out
+    assert "150 nodes, first (V0 = 0)" in out and "150 nodes, warm-started" in out
+    assert out.count("the tree build (Cython)") == 2
