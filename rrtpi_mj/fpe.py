@@ -334,7 +334,9 @@ def fitted_policy_evaluation(
         random_state: set as the regressor's ``random_state`` when it has one left unset.
 
     Raises:
-        ConfigurationError: on an empty D or invalid options.
+        ConfigurationError: on an empty D, D's arrays of the wrong shapes, invalid options, or
+            a regressor that cannot fit D (scikit-learn's ValueError, e.g. on targets that
+            overflow to infinity).
     """
     states, next_states, rewards, terminal = _checked(experience)
     if not 0 <= gamma < 1:
