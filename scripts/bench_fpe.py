@@ -2,6 +2,7 @@
 """FPE's seconds per iteration against one plain fit, before and after, in one run.
 
     python scripts/bench_fpe.py [--nodes 3000 15000] [--regressor tree] [--repeat 3] [--profile]
+    python scripts/bench_fpe.py --reproduction 15    # FPE's share of the reproduction's runs
 
 The data are RRTPI's own on the paper preset (kinematic): for each size, the first two
 iterations of ``RRTPI(world, nodes, seed=0)``, so one FPE starts from V = 0 on a tree grown
@@ -228,6 +229,42 @@ def measure(
     return row
 
 
+def reproduction_share(runs: int, clock: str = "cpu") -> dict[str, float]:
+    """FPE's seconds in the reproduction's RRTPI runs (1 x 15000 and 5 x 3000, seeds 0 ..
+    runs - 1, kinematic, one process), after and, on the same inputs, before; and the runs'
+    seconds with the FPE after. Every FPE is checked bit for bit against the plain loop."""
+    import rrtpi_mj.rrtpi as rrtpi_module
+
+    now = CLOCKS[clock]
+    world = PuddleWorld.preset("paper", controller="kinematic")
+    spent = {"after": 0.0, "before": 0.0, "fits": 0}
+    plain_values: dict[int, ValueFunction] = {}  # the plain loop's V for each of ours, for warm starts
+
+    def both(experience: Experience, *, initial: ValueFunction | None = None, **options: Any) -> Any:
+        started = now()
+        after = fitted_policy_evaluation(experience, initial=initial, **options)
+        spent["after"] += now() - started
+        started = now()
+        before = plain_fpe(experience, initial=None if initial is None else plain_values[id(initial)], **options)
+        spent["before"] += now() - started
+        check_same(after, before, [experience.states, experience.next_states])
+        plain_values[id(after.value)] = before[0]
+        spent["fits"] += after.iterations
+        return after
+
+    original = rrtpi_module.fitted_policy_evaluation
+    rrtpi_module.fitted_policy_evaluation = both
+    try:
+        started = now()
+        for iterations, samples in ((1, 15000), (5, 3000)):
+            for seed in range(runs):
+                RRTPI(world, samples, seed=seed).run(iterations)
+        total = now() - started - spent["before"]
+    finally:
+        rrtpi_module.fitted_policy_evaluation = original
+    return {"runs": 2 * runs, "fits": spent["fits"], "rrtpi_seconds": total, **spent}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--nodes", type=int, nargs="+", default=[3000, 15000], help="tree sizes (default 3000 15000)")
@@ -241,7 +278,22 @@ def main(argv: list[str] | None = None) -> int:
         help="cpu: this process's CPU seconds (default: FPE is single-threaded, and CPU time is what "
         "other load on a shared machine disturbs least); wall: wall seconds",
     )
+    parser.add_argument(
+        "--reproduction",
+        type=int,
+        metavar="RUNS",
+        help="instead: FPE's share of the reproduction's RRTPI runs, RUNS seeds of each configuration",
+    )
     args = parser.parse_args(argv)
+    if args.reproduction:
+        share = reproduction_share(args.reproduction, args.clock)
+        print(
+            f"{share['runs']} RRTPI runs (1 x 15000 and 5 x 3000, seeds 0 .. {args.reproduction - 1}), "
+            f"{args.clock} seconds: the runs {share['rrtpi_seconds']:.1f}, of which FPE {share['after']:.1f} "
+            f"({share['fits']} fits); the plain loop's FPE on the same inputs {share['before']:.1f} "
+            f"({share['before'] / share['after']:.2f}x)"
+        )
+        return 0
     world = PuddleWorld.preset("paper", controller="kinematic")
     regressor = make_regressor(args.regressor)
     print(f"regressor: {args.regressor}; {args.clock} times, the best of {args.repeat} interleaved runs", flush=True)
