@@ -229,10 +229,12 @@ def measure(
     return row
 
 
-def reproduction_share(runs: int, clock: str = "cpu") -> dict[str, float]:
-    """FPE's seconds in the reproduction's RRTPI runs (1 x 15000 and 5 x 3000, seeds 0 ..
-    runs - 1, kinematic, one process), after and, on the same inputs, before; and the runs'
-    seconds with the FPE after. Every FPE is checked bit for bit against the plain loop."""
+def reproduction_share(
+    runs: int, clock: str = "cpu", configs: tuple[tuple[int, int], ...] = ((1, 15000), (5, 3000))
+) -> dict[str, float]:
+    """FPE's seconds in the reproduction's RRTPI runs (``configs``: iterations x samples, seeds
+    0 .. runs - 1, kinematic, one process), after and, on the same inputs, before; and the
+    runs' seconds with the FPE after. Every FPE is checked bit for bit against the plain loop."""
     import rrtpi_mj.rrtpi as rrtpi_module
 
     now = CLOCKS[clock]
@@ -256,13 +258,13 @@ def reproduction_share(runs: int, clock: str = "cpu") -> dict[str, float]:
     rrtpi_module.fitted_policy_evaluation = both
     try:
         started = now()
-        for iterations, samples in ((1, 15000), (5, 3000)):
+        for iterations, samples in configs:
             for seed in range(runs):
                 RRTPI(world, samples, seed=seed).run(iterations)
         total = now() - started - spent["before"]
     finally:
         rrtpi_module.fitted_policy_evaluation = original
-    return {"runs": 2 * runs, "fits": spent["fits"], "rrtpi_seconds": total, **spent}
+    return {"runs": len(configs) * runs, "fits": spent["fits"], "rrtpi_seconds": total, **spent}
 
 
 def main(argv: list[str] | None = None) -> int:

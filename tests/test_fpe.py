@@ -609,3 +609,5 @@ def test_bench_fpe_script_runs_and_checks_its_bits(capsys):
     out = capsys.readouterr().out
     assert "150 nodes, first (V0 = 0)" in out and "150 nodes, warm-started" in out
     assert out.count("the tree build (Cython)") == 2
+    share = module.reproduction_share(2, configs=((1, 120), (2, 60)))
+    assert share["runs"] == 4 and share["fits"] > 4 and 0 < share["after"] < share["rrtpi_seconds"]
