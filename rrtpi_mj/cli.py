@@ -110,6 +110,12 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
         "concentrates next to the goal)",
     )
     group.add_argument(
+        "--paper-sampling",
+        action="store_true",
+        help="sample g's particles themselves, as the paper's code does (default: each sample a "
+        "particle plus a kernel offset, so that dense trees never run out of targets)",
+    )
+    group.add_argument(
         "--batch",
         type=_batch,
         default=1,
@@ -565,6 +571,7 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         terminal_nearest=args.terminal_nearest,
         batch=args.batch,
         best=args.best,
+        pdf="paper" if args.paper_sampling else "regularized",
     )
     resume = None
     if saved is not None:

@@ -12,20 +12,23 @@ import numpy as np
 from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
-from rrtpi_mj.particles import ParticlePdf
+from rrtpi_mj.particles import PDF_KINDS, ParticlePdf
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
 from rrtpi_mj.rewire import check_rewire_factor
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, check_batch, construct_rrst
 from rrtpi_mj.validation import finite_float, positive_int
 
-__all__ = ["BEST_LEAF_RULES", "RRTPI", "IterationRecord", "Progress", "Result", "best_leaf"]
+__all__ = ["BEST_LEAF_RULES", "DEFAULT_BEST", "RRTPI", "IterationRecord", "Progress", "Result", "best_leaf"]
 
 #: How the "best" node of a tree is chosen:
-#: "value": the node with the highest V (the paper's metric);
-#: "goal-value": the goal node whose parent has the highest V;
+#: "value": the node with the highest V (the paper's metric; it need not lie in the goal);
+#: "goal-value": the goal node whose parent has the highest V (the default: it uses the
+#: learned V and ends in the goal whenever the tree has a goal node);
 #: "goal-shortest": the goal node with the shortest tree path.
 #: The goal rules fall back to "value" on a tree with no goal node.
 BEST_LEAF_RULES = ("value", "goal-value", "goal-shortest")
+#: the default best-leaf rule, for every robot, in the API and on the command line
+DEFAULT_BEST = "goal-value"
 #: the largest tree and particle set accepted (a 1e8-node tree takes about 9 GB)
 MAX_SAMPLES = 10**8
 
@@ -131,7 +134,7 @@ class Result:
     values: list[ValueFunction] = field(default_factory=list)
     history: list[IterationRecord] = field(default_factory=list)
     stats: list[RRSTStats] = field(default_factory=list)
-    rule: str = "value"
+    rule: str = DEFAULT_BEST
     config: dict[str, Any] = field(default_factory=dict)
 
     def _iteration(self, iteration: int) -> int:
@@ -240,7 +243,13 @@ class RRTPI:
         terminal_nearest: "live" (default) or "skip" (the paper's code); see ``construct_rrst``.
         batch: extensions per ConstructRRST round (1 = exactly Algorithm 2), or "auto" (a
             round of len(tree) // 32; see ``construct_rrst``).
-        best: the default best-leaf rule of the Result (see BEST_LEAF_RULES).
+        best: the default best-leaf rule of the Result (see BEST_LEAF_RULES; default
+            "goal-value", a path into the goal whenever the tree reaches it; "value" is the
+            paper's highest-V node).
+        pdf: how g is sampled (see ``rrtpi_mj.particles.PDF_KINDS``): "regularized" (the
+            default: each sample a resampled particle plus a Gaussian kernel offset, so that
+            the tree never runs out of distinct targets) or "paper" (the particles
+            themselves, as in the paper's code; dense trees can stall).
         bias: grow each tree from g ~ V (True, RRTPI) or from the uniform g every
             iteration (False: a baseline that asks whether the V bias is what helps).
         rewire: grow RRST* trees: each new node takes the cheapest parent within the RRT*
@@ -268,10 +277,11 @@ class RRTPI:
         warm_start: bool = True,
         terminal_nearest: str = "live",
         batch: int | str = 1,
-        best: str = "value",
+        best: str = DEFAULT_BEST,
         bias: bool = True,
         rewire: bool = False,
         rewire_factor: float = 1.1,
+        pdf: str = "regularized",
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
@@ -318,6 +328,9 @@ class RRTPI:
             raise ConfigurationError(f"rewire must be True or False, got {rewire!r}")
         self.rewire = bool(rewire)
         self.rewire_factor = check_rewire_factor(rewire_factor)
+        if pdf not in PDF_KINDS:
+            raise ConfigurationError(f"pdf must be one of {PDF_KINDS}, got {pdf!r}")
+        self.pdf = pdf
 
     def config(self) -> dict[str, Any]:
         """The run's settings, JSON-able."""
@@ -338,6 +351,7 @@ class RRTPI:
             "bias": self.bias,
             "rewire": self.rewire,
             "rewire_factor": self.rewire_factor,
+            "pdf": self.pdf,
             "domain": self.domain.config(),
         }
 
@@ -432,7 +446,11 @@ class RRTPI:
             # Independent streams per iteration and purpose, fixed by (seed, iteration).
             pdf_seq, tree_seq, _ = self._streams(it)
             pdf = ParticlePdf.from_value(
-                self.domain.space, value if self.bias else None, self.particles, np.random.default_rng(pdf_seq)
+                self.domain.space,
+                value if self.bias else None,
+                self.particles,
+                np.random.default_rng(pdf_seq),
+                kind=self.pdf,
             )
 
             def report(done: int, total: int, it: int = it) -> None:

@@ -112,9 +112,6 @@ class Reacher(Robot):
         "mink": "mink differential IK on the fingertip, tracked by the PD servo (step in metres, default 0.02)",
     }
     hazard_name = "obstacle"
-    # The highest-V node is as often beside the target as in it (V is regressed at the
-    # parents of terminal states); the task asks for a path into the target.
-    DEFAULT_BEST = "goal-value"
     state_names = ("shoulder", "wrist")
     workspace_names = ("finger_x", "finger_y")
     camera = "fixed"  # dm_control's top-down view of the arena

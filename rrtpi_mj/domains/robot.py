@@ -98,8 +98,9 @@ class Robot(Domain):
     CONTROLLERS: ClassVar[tuple[str, ...]]
     #: one line per controller, for ``--help``
     CONTROLLER_HELP: ClassVar[Mapping[str, str]]
-    #: the best-node rule the command line uses by default (see rrtpi_mj.rrtpi.BEST_LEAF_RULES)
-    DEFAULT_BEST: ClassVar[str] = "value"
+    #: the best-node rule the command line uses by default: rrtpi_mj.rrtpi.DEFAULT_BEST, the
+    #: same for every robot (see rrtpi_mj.rrtpi.BEST_LEAF_RULES)
+    DEFAULT_BEST: ClassVar[str] = "goal-value"
     #: names of the workspace coordinates when they differ from the state's (else empty)
     workspace_names: ClassVar[tuple[str, ...]] = ()
     #: what a hazard is called in messages and plots

@@ -55,6 +55,8 @@ class Job:
         seed: the run's seed.
         robot_options: more preset overrides (e.g. noise_std), as sorted (name, value) pairs.
         batch: extensions per RRST round of the tree methods (1 = exactly Algorithm 2, or "auto").
+        pdf: how the tree methods sample g (``rrtpi_mj.particles.PDF_KINDS``); experiments
+            default to "paper", the paper's unjittered particles.
     """
 
     method: str
@@ -66,10 +68,15 @@ class Job:
     seed: int = 0
     robot_options: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
     batch: int | str = 1
+    pdf: str = "paper"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ConfigurationError(f"unknown method {self.method!r}; choose from {', '.join(METHODS)}")
+        from rrtpi_mj.particles import PDF_KINDS
+
+        if self.pdf not in PDF_KINDS:
+            raise ConfigurationError(f"unknown pdf {self.pdf!r}; choose from {', '.join(PDF_KINDS)}")
         from rrtpi_mj.rrst import check_batch
 
         batch = check_batch(self.batch)
@@ -91,6 +98,8 @@ class Job:
         data["robot_options"] = [list(pair) for pair in self.robot_options]
         if data["batch"] == 1:
             del data["batch"]  # the exact algorithm keeps the keys it had before batch existed
+        if data["pdf"] == "paper":
+            del data["pdf"]  # and the paper's sampling those it had before pdf existed
         return json.dumps(data, sort_keys=True)
 
     @classmethod
@@ -188,12 +197,16 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             bias=job.method != "uniform",
             batch=job.batch,
             rewire=job.method == "rrtpi-star",
-            best=getattr(domain, "DEFAULT_BEST", "value"),
+            pdf=job.pdf,
         ).run(job.iterations)
         value = result.values[-1]
         record.update(
-            tree_path_length=result.path_length(),
-            tree_reached_goal=bool(result.reached_goal),
+            # The paper's metric: the tree path to the highest-V node (not the API's default
+            # rule, "goal-value", reported beside it).
+            tree_path_length=result.path_length("value"),
+            tree_reached_goal=bool(result.path_reaches_goal("value")),
+            goal_value_path_length=result.path_length("goal-value"),
+            goal_value_reached_goal=bool(result.path_reaches_goal("goal-value")),
             shortest_goal_path=result.path_length("goal-shortest")
             if result.path_reaches_goal("goal-shortest")
             else None,
@@ -210,6 +223,8 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
         record.update(
             tree_path_length=None,
             tree_reached_goal=None,
+            goal_value_path_length=None,
+            goal_value_reached_goal=None,
             shortest_goal_path=None,
             goal_nodes=int(np.sum(domain.classify(experience.next_states) == Terminal.GOAL)),
         )
@@ -245,6 +260,8 @@ def run_job_safely(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             error=f"{type(exc).__name__}: {exc}",
             tree_path_length=None,
             tree_reached_goal=None,
+            goal_value_path_length=None,
+            goal_value_reached_goal=None,
             shortest_goal_path=None,
             goal_nodes=None,
             rollout_length=None,

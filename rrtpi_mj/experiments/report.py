@@ -95,12 +95,16 @@ def markdown_table(
     rows: Sequence[dict[str, Any]], optimum: float, note: str | None = None
 ) -> str:
     """The summary as a markdown table (with an options column where any row has options),
-    then ``note`` (default: the optimal puddle-free path's length)."""
+    then ``note`` (default: the optimal puddle-free path's length).
+
+    Its "tree path" is the paper's metric: the tree path to the highest-V node (best rule
+    "value"), which need not end in the goal; the header says so."""
     with_options = any(r.get("options") for r in rows)
     head = (
         "| method |"
         + (" options |" if with_options else "")
-        + " iterations x samples | runs | tree path: mean ± std (ratio to optimum) | tree path reaches goal "
+        + " iterations x samples | runs | tree path to the highest-V node (the paper's metric): mean ± std "
+        "(ratio to optimum) | tree path reaches goal "
         "| mean over those (ratio) | rollout: mean ± std (ratio) | rollout reaches goal | paper's mean "
         "| seconds per run |"
     )
@@ -158,7 +162,7 @@ def plot_configurations(
     ]
     fig = Figure(figsize=(min(20, max(9, 2.6 * len(groups))), 4.6), dpi=100, layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, field, title in ((axes[0], "tree_path_length", "tree path"), (axes[1], "rollout_length", "rollout")):
+    for ax, field, title in ((axes[0], "tree_path_length", "tree path (highest V)"), (axes[1], "rollout_length", "rollout")):
         data = [[r[field] for r in records if group(r) == g and r.get(field) is not None] for g in groups]
         ax.boxplot(data, tick_labels=labels)
         ax.tick_params(axis="x", labelsize=8)
