@@ -350,7 +350,10 @@ def stall_worlds():
     from rrtpi_mj.regions import Box
 
     small = PuddleWorld(
-        start=(1, 1), puddles=[Box((4, 2), (6, 6))], goal=Box((8, 8), (10, 10)), bounds=((0, 0), (10, 10)),
+        start=(1, 1),
+        puddles=[Box((4, 2), (6, 6))],
+        goal=Box((8, 8), (10, 10)),
+        bounds=((0, 0), (10, 10)),
         controller="kinematic",
     )
     return [("puddle", small, 300, 50), ("reacher", Reacher.preset("easy"), 250, 40)]
@@ -375,3 +378,23 @@ def test_dense_tree_stalled_with_the_paper_sampling_and_does_not_now(case):
     result = RRTPI(world, samples=nodes, particles=m, seed=3).run(2)
     assert [h.tree_size for h in result.history] == [nodes + 1, nodes + 1]
     assert result.config["pdf"] == "regularized"
+
+
+def test_no_stall_script_runs(tmp_path):
+    """scripts/no_stall.py end to end on a tiny budget (it measures; this checks it works)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "no_stall.py"
+    spec = importlib.util.spec_from_file_location("no_stall", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "no_stall.md"
+    argv = ["--seeds", "1", "--controllers", "pd", "--configs", "1x60,2x30", "--paper-seeds", "1", "--out", str(out)]
+    assert module.main(argv) == 0
+    text = out.read_text()
+    assert "--configs 1x60,2x30" in text and "4 of 4 planned runs" in text
+    assert "| pd | 1 x 60 | regularized | 1 | 0 | 1 of 1 |" in text
+    assert len((tmp_path / "no_stall.jsonl").read_text().splitlines()) == 4
+    assert module.main(argv) == 0  # a rerun skips the finished runs
+    assert len((tmp_path / "no_stall.jsonl").read_text().splitlines()) == 4

@@ -386,7 +386,8 @@ class Robot(Domain):
         says which), when its motion leaves the state space's bounds on a coordinate that
         does not wrap by more than ``BOUNDS_SLACK`` times the step or turns a wrapped one by
         a full period or more (signs of an unstable simulation), or when it moves less than
-        ``min_move``. Next states within the slack are clipped back in.
+        ``min_move``. A motion within the slack is clipped back in before it is tested
+        against the regions, so its next state and terminal code are those of the clipped motion.
         """
         states = np.asarray(states, dtype=float)
         path = self.controller.move(states, np.asarray(targets, dtype=float), rng)
@@ -395,8 +396,11 @@ class Robot(Domain):
         diverged = ~np.all(np.isfinite(path), axis=(1, 2))
         if diverged.any():
             path = np.where(diverged[:, None, None], states[:, None, :], path)
-        next_states, codes, _ = self.stop_at_regions(path)
         inside = self._motion_in_bounds(states, path)
+        # Regions are tested on the motion clipped into the bounds (the slack past them is
+        # clipped back below anyway): a region that crosses the border is region ∩ space, and a
+        # terminal next state always classifies as the region it entered.
+        next_states, codes, _ = self.stop_at_regions(np.clip(path, self._low_free, self._high_free))
         next_states = self.space.normalize(np.clip(next_states, self._low_free, self._high_free))
         valid = ~diverged & inside & (self.space.distance(states, next_states) >= self.min_move)
         return Transition(next_states, self.reward_of(codes), codes, valid, diverged)

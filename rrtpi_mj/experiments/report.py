@@ -162,7 +162,7 @@ def plot_configurations(
     ]
     fig = Figure(figsize=(min(20, max(9, 2.6 * len(groups))), 4.6), dpi=100, layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, field, title in ((axes[0], "tree_path_length", "tree path (highest V)"), (axes[1], "rollout_length", "rollout")):
+    for ax, field, title in ((axes[0], "tree_path_length", "tree path"), (axes[1], "rollout_length", "rollout")):
         data = [[r[field] for r in records if group(r) == g and r.get(field) is not None] for g in groups]
         ax.boxplot(data, tick_labels=labels)
         ax.tick_params(axis="x", labelsize=8)
