@@ -33,17 +33,36 @@ def test_history_and_trees(run):
 
 
 def test_best_path_is_a_tree_path(run):
-    path = run.best_path()
+    path = run.best_path("value")
     tree = run.trees[-1]
     np.testing.assert_array_equal(path[0], run.domain.start)
-    assert run.path_length() == pytest.approx(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    assert run.path_length("value") == pytest.approx(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     # Consecutive states are parent and child in the tree.
     ids = [int(np.flatnonzero(np.all(tree.states == p, axis=1))[0]) for p in path]
     for a, b in zip(ids[:-1], ids[1:], strict=True):
         assert tree.parents[b] == a
     v = run.value(tree.states)
     assert v[ids[-1]] == v.max(), "the paper's rule: the node with the highest V"
-    assert run.reached_goal == (run.domain.classify(path[-1:])[0] == Terminal.GOAL)
+    assert run.path_reaches_goal("value") == (run.domain.classify(path[-1:])[0] == Terminal.GOAL)
+
+
+def test_default_rule_is_goal_value_everywhere(run):
+    """One default best-node rule for every robot: the API's, the Result's and the command line's."""
+    import inspect
+
+    from rrtpi_mj.cli import build_parser
+    from rrtpi_mj.domains import ROBOTS, robot_class
+    from rrtpi_mj.rrtpi import DEFAULT_BEST
+
+    assert DEFAULT_BEST == "goal-value"
+    assert inspect.signature(RRTPI).parameters["best"].default == DEFAULT_BEST
+    assert run.rule == DEFAULT_BEST and run.config["best"] == DEFAULT_BEST
+    np.testing.assert_array_equal(run.best_path(), run.best_path("goal-value"))
+    assert run.reached_goal == run.path_reaches_goal("goal-value")
+    for name in ROBOTS:
+        assert robot_class(name).DEFAULT_BEST == DEFAULT_BEST, name
+        args = build_parser().parse_args(["run", name])
+        assert args.best == DEFAULT_BEST and not args.paper_sampling, name
 
 
 def test_goal_rules_end_in_the_goal(run):
@@ -203,3 +222,44 @@ def test_result_queries_are_checked():
 def test_flags_must_be_bools(name):
     with pytest.raises(ConfigurationError, match=f"{name} must be True or False"):
         RRTPI(small_world("kinematic"), **{name: "no"})
+
+
+def _fingertip(robot, state):
+    """The reacher's fingertip by MuJoCo's own forward kinematics (not the robot's workspace map)."""
+    import mujoco
+
+    data = mujoco.MjData(robot.model)
+    data.qpos[robot.qpos_adr] = state
+    mujoco.mj_kinematics(robot.model, data)
+    return data.body("finger").xpos[:2].copy()
+
+
+@pytest.mark.parametrize("robot", ["puddle", "reacher"])
+def test_default_best_path_ends_in_the_goal_whenever_the_tree_reaches_it(robot):
+    """On several seeds: a tree holding a goal node gives a default best path that ends in the
+    goal, checked by the goal's geometry (the paper preset's box by its corners, the reacher's
+    target disc by MuJoCo's fingertip position), not by the tree's terminal codes."""
+    from rrtpi_mj.domains import PuddleWorld, Reacher
+
+    if robot == "puddle":
+        world = PuddleWorld.preset("paper", controller="kinematic")
+        runs = [RRTPI(world, samples=1500, seed=s, particles=5000).run(2) for s in (101, 102, 103, 104)]
+
+        def in_goal(state):
+            return bool(90 < state[0] < 100 and 90 < state[1] < 100)
+    else:
+        world = Reacher.preset("easy")
+        runs = [RRTPI(world, samples=600, seed=s, particles=5000).run(2) for s in (2, 3, 4)]
+
+        def in_goal(state):
+            return bool(np.linalg.norm(_fingertip(world, state) - [-0.15, 0.10]) < 0.05)
+
+    reaching = 0
+    for result in runs:
+        for i, tree in enumerate(result.trees):
+            if not (tree.terminal == Terminal.GOAL).any():
+                continue
+            reaching += 1
+            end = result.best_path(iteration=i)[-1]
+            assert in_goal(end), (result.config["seed"], i, end)
+    assert reaching >= 2, "too few trees reached the goal for the test to say anything"
