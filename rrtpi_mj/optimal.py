@@ -9,7 +9,9 @@ feasible, so no shorter than the true one). The true optimum lies between the tw
 shrinks as 1/segments^2.
 
 Regions are open sets, as everywhere in the project: a path may touch and run along a
-puddle's boundary. The path stays inside the state space's box. The goal is reached when the
+puddle's boundary. The path stays inside the state space's box, and the regions count only
+inside it (one may cross the border: the graph keeps the polygon vertices inside the box,
+which are all the bends a shortest path in a convex box needs, and the goal is goal ∩ box). The goal is reached when the
 path touches its boundary (the infimum over paths that enter it).
 
 ``optimal_path(domain)`` dispatches: point robots get this exact visibility graph; robots whose
@@ -31,7 +33,7 @@ from scipy.spatial import ConvexHull
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.regions import Box, Capsule, Disc, Region
 
-__all__ = ["OptimalPath", "closest_point", "optimal_path", "polygon", "shortest_path"]
+__all__ = ["OptimalPath", "closest_point", "closest_point_in_box", "optimal_path", "polygon", "shortest_path"]
 
 _EPS = 1e-9
 
@@ -143,6 +145,38 @@ def closest_point(region: Region, points: np.ndarray) -> np.ndarray:
     return np.where(dist > region.radius, foot + region.radius * direction, points)
 
 
+def closest_point_in_box(region: Region, points: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """(N, 2) the point of closure(region) ∩ [low, high] nearest each point of the box.
+
+    The region's own nearest point when it lies in the box; otherwise the projection onto
+    the intersection of two convex sets has both constraints active (the KKT conditions), so
+    it is one of the points where the region's boundary crosses the box's edges (or a box
+    corner inside the region): the nearest of those.
+
+    Raises:
+        ConfigurationError: if the region's closure does not meet the box.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    own = closest_point(region, points)
+    in_box = np.all((own >= low - _EPS) & (own <= high + _EPS), axis=1)
+    if in_box.all():
+        return own
+    corners = np.array([[low[0], low[1]], [high[0], low[1]], [high[0], high[1]], [low[0], high[1]]])
+    ends = np.roll(corners, -1, axis=0)
+    t0, t1 = region.segment_interval(corners, ends)
+    hit = t0 < t1
+    candidates = np.concatenate(
+        [corners[hit] + t0[hit, None] * (ends - corners)[hit], corners[hit] + t1[hit, None] * (ends - corners)[hit]]
+    )
+    if len(candidates) == 0:
+        raise ConfigurationError(f"{region!r} does not meet the box {tuple(low)}-{tuple(high)}")
+    far = points[~in_box]
+    best = candidates[np.argmin(np.linalg.norm(far[:, None] - candidates[None], axis=2), axis=1)]
+    out = own.copy()
+    out[~in_box] = best
+    return out
+
+
 def _solve(
     start: np.ndarray, goal: Region, polygons: list[np.ndarray], low: np.ndarray, high: np.ndarray
 ) -> tuple[float, np.ndarray]:
@@ -164,7 +198,7 @@ def _solve(
     weights[cols[free], rows[free]] = weights[rows[free], cols[free]]
     # The goal: a sink reached from each node by the straight leg to its nearest goal point.
     # The legs carry +1 (taken off below): scipy reads a (near-)zero weight as "no edge".
-    feet = closest_point(goal, nodes)
+    feet = closest_point_in_box(goal, nodes, low, high)  # the goal is goal ∩ the box
     leg_free = ~_blocked(nodes, feet, polygons)
     weights[np.arange(n)[leg_free], n] = 1.0 + np.linalg.norm(feet - nodes, axis=1)[leg_free]
     dist, pred = dijkstra(weights, directed=True, indices=0, return_predecessors=True)
@@ -206,11 +240,15 @@ def shortest_path(
             raise ConfigurationError(f"the start {tuple(start_arr.tolist())} lies inside {region!r}")
     if goal.contains(start_arr[None])[0]:
         return OptimalPath(start_arr[None], 0.0, 0.0, True)
-    outline = goal.outline(512)
+    def in_box(points: np.ndarray) -> np.ndarray:
+        return points[np.all((points >= low) & (points <= high), axis=1)]
+
+    outline = in_box(goal.outline(512))
     for region in obstacles:
         # The final leg goes to the goal's nearest point; where an obstacle covers part of the
         # goal, the optimum may end where their boundaries cross, which is not modelled.
-        if region.contains(outline).any() or goal.contains(polygon(region, segments, outer=False)).any():
+        # Regions count only inside the box (they may cross its border).
+        if region.contains(outline).any() or goal.contains(in_box(polygon(region, segments, outer=False))).any():
             raise ConfigurationError(f"the goal overlaps {region!r}; the optimum solver needs them apart")
     outer = [polygon(r, segments, outer=True) for r in obstacles]
     for region, poly in zip(obstacles, outer, strict=True):

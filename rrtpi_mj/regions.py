@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import abc
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +19,7 @@ import numpy as np
 
 from rrtpi_mj.errors import ConfigurationError
 
-__all__ = ["Box", "Capsule", "Disc", "Region", "region_from_dict"]
+__all__ = ["Box", "Capsule", "Disc", "Region", "clip_polygon", "find_point", "region_from_dict"]
 
 
 def _point(value: Any, what: str) -> tuple[float, float]:
@@ -146,6 +146,13 @@ class Region(abc.ABC):
         """The axis-aligned bounding box (lo, hi), each (2,)."""
 
     @abc.abstractmethod
+    def signed_distance(self, points: Any) -> np.ndarray:
+        """(N,) the Euclidean distance of each point to the region's boundary, negative inside.
+
+        Exact, and 1-Lipschitz in the point (the regions are convex).
+        """
+
+    @abc.abstractmethod
     def outline(self, n: int = 64) -> np.ndarray:
         """A closed polygon tracing the boundary, (K, 2), for drawing."""
 
@@ -193,6 +200,10 @@ class Box(Region):
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.lo), np.asarray(self.hi)
 
+    def signed_distance(self, points: Any) -> np.ndarray:
+        q = np.abs(_as_points(points) - self.center) - self.half_size
+        return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
     def outline(self, n: int = 64) -> np.ndarray:
         (x0, y0), (x1, y1) = self.lo, self.hi
         return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
@@ -238,6 +249,9 @@ class Disc(Region):
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         c = np.asarray(self.center)
         return c - self.radius, c + self.radius
+
+    def signed_distance(self, points: Any) -> np.ndarray:
+        return np.linalg.norm(_as_points(points) - np.asarray(self.center), axis=1) - self.radius
 
     def outline(self, n: int = 64) -> np.ndarray:
         a = np.linspace(0, 2 * np.pi, n, endpoint=False)
@@ -310,6 +324,12 @@ class Capsule(Region):
         a, b = np.asarray(self.a), np.asarray(self.b)
         return np.minimum(a, b) - self.radius, np.maximum(a, b) + self.radius
 
+    def signed_distance(self, points: Any) -> np.ndarray:
+        p = _as_points(points) - np.asarray(self.a)
+        ab, length = self._axis
+        t = np.zeros(len(p)) if length == 0 else np.clip(p @ ab / (length * length), 0.0, 1.0)
+        return np.linalg.norm(p - t[:, None] * ab, axis=1) - self.radius
+
     def outline(self, n: int = 64) -> np.ndarray:
         a, b = np.asarray(self.a), np.asarray(self.b)
         ab, length = self._axis
@@ -349,3 +369,96 @@ def region_from_dict(data: Mapping[str, Any]) -> Region:
     except KeyError as exc:
         raise ConfigurationError(f"region {data!r} lacks the field {exc}") from exc
     raise ConfigurationError(f"unknown region type {kind!r}; use 'box', 'disc' or 'capsule'")
+
+
+def clip_polygon(polygon: np.ndarray, lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
+    """(K, 2) a polygon clipped to the box lo-hi (Sutherland-Hodgman), e.g. a region's outline
+    drawn inside the state space; (0, 2) when they do not meet.
+
+    Args:
+        polygon: (M, 2) vertices in order (a convex polygon stays exact; any simple one works
+            for drawing).
+        lo, hi: (2,) the box's corners.
+    """
+    points = np.asarray(polygon, dtype=float).reshape(-1, 2)
+    for axis, bound, keep_below in ((0, lo[0], False), (0, hi[0], True), (1, lo[1], False), (1, hi[1], True)):
+        if len(points) == 0:
+            break
+        inside = points[:, axis] <= bound if keep_below else points[:, axis] >= bound
+        out: list[np.ndarray] = []
+        for i in range(len(points)):
+            cur, nxt = points[i], points[(i + 1) % len(points)]
+            cur_in, nxt_in = inside[i], inside[(i + 1) % len(points)]
+            if cur_in:
+                out.append(cur)
+            if cur_in != nxt_in:
+                t = (bound - cur[axis]) / (nxt[axis] - cur[axis])
+                crossing = cur + t * (nxt - cur)
+                crossing[axis] = bound
+                out.append(crossing)
+        points = np.array(out).reshape(-1, 2)
+    return points
+
+
+#: find_point's limits: refinement levels and undecided cells per level
+MAX_LEVELS = 24
+MAX_CELLS = 20_000
+
+SignedDistance = Callable[[np.ndarray], np.ndarray]
+
+
+def find_point(
+    inside: Sequence[SignedDistance],
+    outside: Sequence[SignedDistance] = (),
+    *,
+    lo: Sequence[float],
+    hi: Sequence[float],
+) -> tuple[np.ndarray | None, float]:
+    """A point strictly inside every ``inside`` set and strictly outside every ``outside`` one.
+
+    A quadtree over the box lo-hi: a cell (centre c, half-diagonal r) is dropped when some
+    inside set's signed distance at c is >= r (the cell misses that set: signed distances
+    are 1-Lipschitz) or some outside set's is <= -r (the cell lies in that set's closure);
+    a centre with every inside distance < 0 and every outside distance > 0 is the answer;
+    the other cells are split in four, level after level.
+
+    Args:
+        inside: signed distance functions ((N, 2) points -> (N,), negative inside) of the
+            sets the point must lie in (e.g. ``region.signed_distance``).
+        outside: those of the sets it must avoid, with positive clearance.
+        lo, hi: (2,) the box searched.
+
+    Returns:
+        (point, resolution): the point found ((2,) array), or None; ``resolution`` is 0.0 when
+        the search was exhaustive (no such point exists, up to rounding), else the
+        half-diagonal of the smallest cells still undecided when it stopped (any such point
+        lies within a set thinner than about that).
+    """
+    lo_arr, hi_arr = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    if not np.all(lo_arr < hi_arr):
+        return None, 0.0
+    centres = ((lo_arr + hi_arr) / 2)[None]
+    half = (hi_arr - lo_arr) / 2
+    for _ in range(MAX_LEVELS):
+        radius = float(np.hypot(*half))
+        keep = np.ones(len(centres), dtype=bool)
+        found = np.ones(len(centres), dtype=bool)
+        for sd in inside:
+            d = np.asarray(sd(centres), dtype=float)
+            keep &= d < radius
+            found &= d < 0
+        for sd in outside:
+            d = np.asarray(sd(centres), dtype=float)
+            keep &= d > -radius
+            found &= d > 0
+        if found.any():
+            return centres[int(np.argmax(found))].copy(), radius
+        centres = centres[keep]
+        if len(centres) == 0:
+            return None, 0.0
+        if 4 * len(centres) > MAX_CELLS:
+            return None, radius
+        half = half / 2
+        offsets = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]]) * half
+        centres = (centres[:, None, :] + offsets[None]).reshape(-1, 2)
+    return None, float(np.hypot(*half))

@@ -119,3 +119,93 @@ def test_edge_cases_found_in_review():
     # Coincident vertices (two boxes sharing a corner) are one node.
     best = shortest_path((10, 10), Box((90, 90), (100, 100)), [Box((30, 30), (50, 50)), Box((50, 50), (70, 70))])
     assert best.exact and best.length > math.hypot(80, 80)
+
+
+# -- regions that cross the border of the state space --------------------------------------------
+
+
+def around_circle(p: np.ndarray, q: np.ndarray, centre: np.ndarray, r: float, region) -> float:
+    """The shortest path from p to q past ``region`` whose only way round is over the circle
+    (centre, r) at its top, the way whose turn goes counter-clockwise from q to p: tangent, arc,
+    tangent; the straight segment when it misses the region. Analytic, no polygons."""
+    seg = q - p
+    if not region.intersects_segment(p, q)[0]:
+        return float(np.linalg.norm(seg))
+    dp, dq = np.linalg.norm(p - centre), np.linalg.norm(q - centre)
+    ap = math.atan2(*(p - centre)[::-1])
+    aq = math.atan2(*(q - centre)[::-1])
+    turn = (ap - aq) % (2 * math.pi)
+    arc = turn - math.acos(r / dp) - math.acos(r / dq)
+    return math.sqrt(dp * dp - r * r) + math.sqrt(dq * dq - r * r) + r * arc
+
+
+def edge_points(a, b, n=4001):
+    return np.linspace(a, b, n)
+
+
+def test_wall_from_the_border_the_path_goes_over_its_top():
+    """The issue's wall: a capsule from (30, 0) up to (30, 40), radius 8, crossing the bottom
+    border (it reaches y = -8). Under it there is no way inside the box; the optimum wraps the
+    top cap. Truth: tangent + arc + tangent round the cap's circle, minimised over the goal's
+    boundary points."""
+    wall = Capsule((30, 0), (30, 40), 8)
+    world = PuddleWorld((10, 10), [wall], Box((90, 90), (100, 100)), controller="kinematic")
+    best = optimal_path(world)
+    centre = np.array([30.0, 40.0])
+    goal_edge = np.concatenate([edge_points((90, 90), (90, 100)), edge_points((90, 90), (100, 90))])
+    truth = min(around_circle(np.array([10.0, 10.0]), q, centre, 8.0, wall) for q in goal_edge)
+    assert best.lower_bound - 1e-6 <= truth <= best.length + 1e-6
+    assert best.length - truth < 0.01
+    assert np.all((best.path >= 0) & (best.path <= 100)), "the path stays in the state space"
+    assert np.all(best.path[:, 1] >= 0)
+
+
+def test_disc_crossing_the_border_is_passed_over_the_top():
+    disc = Disc((50, 0), 30)  # half of it lies below y = 0
+    best = shortest_path((10, 5), Box((90, 0), (100, 10)), [disc], ((0, 0), (100, 100)))
+    goal_edge = np.concatenate([edge_points((90, 0), (90, 10)), edge_points((90, 10), (100, 10))])
+    truth = min(around_circle(np.array([10.0, 5.0]), q, np.array([50.0, 0.0]), 30.0, disc) for q in goal_edge)
+    assert best.lower_bound - 1e-6 <= truth <= best.length + 1e-6
+    assert best.length - truth < 0.01
+    assert np.all(best.path >= -1e-9) and np.all(best.path <= 100 + 1e-9)
+
+
+def test_box_crossing_the_border_by_hand():
+    # A box wall from below the border to y = 50: over its top corners, (10,10) -> (40,50) ->
+    # (60,50) -> the goal's corner (90,10).
+    best = shortest_path((10, 10), Box((90, 0), (100, 10)), [Box((40, -10), (60, 50))])
+    assert best.exact and best.length == pytest.approx(50 + 20 + 50)
+    np.testing.assert_allclose(best.path, [[10, 10], [40, 50], [60, 50], [90, 10]])
+
+
+def test_goal_crossing_the_border_ends_inside_the_box():
+    """Only the lens x <= 100 of the disc goal centred at (110, 50), radius 12, is in the space.
+    From (50, 95) its nearest point is where the circle meets x = 100: (100, 50 + sqrt(44));
+    the disc's own nearest point (100.4, 57.2) lies outside the space."""
+    goal = Disc((110, 50), 12)
+    world = PuddleWorld((50, 95), [], goal, controller="kinematic")
+    best = optimal_path(world)
+    end = np.array([100.0, 50 + math.sqrt(44)])
+    assert best.length == pytest.approx(float(np.linalg.norm(end - [50, 95])), abs=1e-9)
+    np.testing.assert_allclose(best.path[-1], end, atol=1e-9)
+    assert np.all(best.path <= 100 + 1e-12)
+    # and that end touches the goal states of the world (on the border, the open disc beside it)
+    assert world.classify(best.path[-1:] + [-1e-6, -1e-5])[0] == 1
+
+
+def test_closest_point_in_box_against_brute_force():
+    from rrtpi_mj.optimal import closest_point_in_box
+
+    rng = np.random.default_rng(0)
+    low, high = np.array([0.0, 0.0]), np.array([100.0, 100.0])
+    gx, gy = np.meshgrid(np.linspace(0, 100, 801), np.linspace(0, 100, 801))
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    for region in (Disc((110, 50), 12), Capsule((-5, 20), (30, -10), 9), Box((90, -20), (120, 15))):
+        points = rng.uniform(0, 100, size=(20, 2))
+        feet = closest_point_in_box(region, points, low, high)
+        assert np.all((feet >= -1e-9) & (feet <= 100 + 1e-9))
+        assert np.all(region.signed_distance(feet) <= 1e-9), "on the region's closure"
+        member = grid[region.contains(grid)]
+        brute = np.linalg.norm(points[:, None] - member[None], axis=2).min(axis=1)
+        got = np.linalg.norm(points - feet, axis=1)
+        assert np.all(got <= brute + 1e-9) and np.all(brute - got < 0.2), (region, brute - got)

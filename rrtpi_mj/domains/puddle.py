@@ -17,7 +17,7 @@ from rrtpi_mj.controllers.kinematic import KinematicController
 from rrtpi_mj.controllers.pd import PDController
 from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, model_file
-from rrtpi_mj.domains.robot import Robot, as_regions, check_inside
+from rrtpi_mj.domains.robot import Robot, as_regions, check_regions
 from rrtpi_mj.errors import ConfigurationError, ModelError
 from rrtpi_mj.regions import Box, Capsule, Region
 from rrtpi_mj.validation import MIN_STEP, check_box
@@ -85,8 +85,11 @@ class PuddleWorld(Robot):
 
     Args:
         start: (x, y) start state, strictly inside ``bounds`` and outside every region.
-        puddles: terminal hazard regions (Box, Capsule, Disc), inside ``bounds``.
-        goal: the terminal goal region, inside ``bounds``.
+        puddles: terminal hazard regions (Box, Capsule, Disc). One may cross the border of
+            ``bounds`` (a wall drawn from it): only its part inside counts; one wholly outside
+            is refused.
+        goal: the terminal goal region, likewise clipped to ``bounds``; refused when no state
+            of it lies outside the puddles.
         controller: "pd" (MuJoCo physics, a PD servo), "kinematic" (the paper code's
             straight step, no physics), or a LocalController instance (which brings its own
             step, noise and horizon).
@@ -158,8 +161,13 @@ class PuddleWorld(Robot):
         self._args["puddles"] = puddles  # an iterator is consumed once: keep the tuple
         if not isinstance(goal, Region):
             raise ConfigurationError(f"goal must be a Box, Capsule or Disc, got {goal!r}")
-        for region, what in [(goal, "goal"), *((p, f"puddle {i}") for i, p in enumerate(puddles))]:
-            check_inside(region, what, lo, hi, "the state space")
+        check_regions(
+            [(goal, "goal"), *((p, f"puddle {i}") for i, p in enumerate(puddles))],
+            Box(lo, hi).signed_distance,
+            lo,
+            hi,
+            f"the state space {lo}-{hi}",
+        )
         self.goal: Region = goal
         self.hazards: tuple[Region, ...] = puddles
         self.start = self._check_start(start)

@@ -13,7 +13,7 @@ from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.pd import PDController
 from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, use_position_servos
-from rrtpi_mj.domains.robot import Robot, as_regions, check_inside
+from rrtpi_mj.domains.robot import Robot, as_regions, check_regions
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.regions import Disc, Region
 from rrtpi_mj.validation import finite_float
@@ -81,7 +81,10 @@ class Reacher(Robot):
         start: (shoulder, wrist) start angles, radians.
         target: (x, y) centre of the target, metres; must be within the arm's reach.
         target_radius: radius of the target disc (dm_control's easy 0.05, hard 0.015).
-        obstacles: terminal regions of the fingertip (Disc, Box or Capsule), metres.
+        obstacles: terminal regions of the fingertip (Disc, Box or Capsule), metres. One may
+            stick out of the fingertip's reach (only its reachable part counts); one wholly
+            out of reach is refused, and so is a target every reachable point of which lies
+            in an obstacle.
         controller: "pd" (joint-space PD servo toward the point ``step`` radians along the
             direction of the sample), "mink" (differential IK moves the fingertip at most
             ``step`` metres toward the sample's fingertip position; a PD servo tracks the
@@ -153,15 +156,29 @@ class Reacher(Robot):
         goal = Disc(center, radius)
         obstacles = as_regions(obstacles, "obstacles")
         self._args["obstacles"] = obstacles
-        arena = ((-ARENA, -ARENA), (ARENA, ARENA))
-        for region, what in [(goal, "target"), *((o, f"obstacle {i}") for i, o in enumerate(obstacles))]:
-            check_inside(region, what, *arena, "the arena")
         distance = float(np.hypot(*(np.asarray(center) - self.base)))
         if distance - goal.radius >= self.reach[1] or distance + goal.radius <= self.reach[0]:
             raise ConfigurationError(
                 f"target {center} with radius {goal.radius} is out of reach: the fingertip reaches "
                 f"{self.reach[0]:.4f} to {self.reach[1]:.4f} m from the shoulder; move the target"
             )
+        # The fingertip's workspace is the reach annulus, not a box: a region may stick out of
+        # it (or past the arena's walls); only a region wholly out of reach is refused, and a
+        # target whose every reachable point lies in an obstacle.
+        inner, outer = self.reach
+        base = self.base
+
+        def reachable(points: np.ndarray) -> np.ndarray:
+            r = np.linalg.norm(np.asarray(points, dtype=float) - base, axis=-1)
+            return np.maximum(r - outer, inner - r)
+
+        check_regions(
+            [(goal, "target"), *((o, f"obstacle {i}") for i, o in enumerate(obstacles))],
+            reachable,
+            base - outer,
+            base + outer,
+            f"the fingertip's reach ({inner:.4f} to {outer:.4f} m from the shoulder)",
+        )
         self.goal = goal
         self.hazards = obstacles
         self.target = np.asarray(center)

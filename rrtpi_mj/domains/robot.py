@@ -17,14 +17,14 @@ from __future__ import annotations
 import abc
 import functools
 import inspect
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 
 from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry, padded_bounds
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.regions import Region, region_from_dict
+from rrtpi_mj.regions import Region, find_point, region_from_dict
 from rrtpi_mj.validation import finite_float, positive_int
 
 if TYPE_CHECKING:
@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 
     from rrtpi_mj.controllers.base import LocalController
 
-__all__ = ["MAX_HORIZON", "MAX_REWARD", "Robot", "Stop", "as_regions", "check_inside"]
+__all__ = ["MAX_HORIZON", "MAX_REWARD", "Robot", "Stop", "as_regions", "check_regions"]
 
 _GOAL, _HAZARD = int(Terminal.GOAL), int(Terminal.HAZARD)
 RobotT = TypeVar("RobotT", bound="Robot")
@@ -532,10 +532,57 @@ def _decode(value: Any) -> Any:
     return value
 
 
-def check_inside(region: Region, what: str, low: Sequence[float], high: Sequence[float], where: str) -> None:
-    """Refuse a region that does not lie inside the box low-high."""
-    r_lo, r_hi = region.bounds()
-    if np.any(r_lo < np.asarray(low) - 1e-9) or np.any(r_hi > np.asarray(high) + 1e-9):
+def check_regions(
+    regions: Sequence[tuple[Region, str]],
+    space: Callable[[np.ndarray], np.ndarray],
+    low: Sequence[float],
+    high: Sequence[float],
+    where: str,
+) -> None:
+    """Refuse a region wholly outside the space, and a goal that no free state lies in.
+
+    A region may cross the space's border: what counts is its part inside (a puddle drawn from
+    a wall is region ∩ space). So a region is refused only when it does not meet the space at
+    all, and the goal (the first region) when every state of goal ∩ space lies in a hazard
+    (the other regions): then no extension could ever reach it. Both tests are the quadtree
+    search of ``rrtpi_mj.regions.find_point`` on the regions' signed distances.
+
+    Args:
+        regions: (region, name) pairs, the goal first, e.g. ``(goal, "goal"), (p, "puddle 0")``.
+        space: the signed distance of the workspace points the robot can reach (the state
+            box for a point robot, the arm's reach annulus for an arm), negative inside.
+        low, high: (2,) a box holding that set.
+        where: the set's name in messages, e.g. "the state space (0, 0)-(100, 100)".
+
+    Raises:
+        ConfigurationError: naming the region, or the goal and the hazards covering it.
+    """
+    low_arr, high_arr = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+
+    def within(region: Region) -> tuple[np.ndarray, np.ndarray]:
+        r_lo, r_hi = region.bounds()
+        return np.maximum(r_lo, low_arr), np.minimum(r_hi, high_arr)
+
+    for region, what in regions:
+        box = within(region)
+        if find_point([region.signed_distance, space], lo=box[0], hi=box[1])[0] is None:
+            raise ConfigurationError(
+                f"{what} {region!r} lies wholly outside {where}; move it so that part of it lies inside "
+                "(a region may cross the border: only its part inside counts)"
+            )
+    (goal, goal_name), hazards = regions[0], regions[1:]
+    box = within(goal)
+    point, resolution = find_point(
+        [goal.signed_distance, space], [h.signed_distance for h, _ in hazards], lo=box[0], hi=box[1]
+    )
+    if point is None:
+        covering = [
+            name
+            for h, name in hazards
+            if find_point([goal.signed_distance, space, h.signed_distance], lo=box[0], hi=box[1])[0] is not None
+        ]
+        thin = f" (none wider than about {resolution:.3g})" if resolution > 0 else ""
         raise ConfigurationError(
-            f"{what} {region!r} lies partly outside {where} {tuple(low)}-{tuple(high)}; move or shrink it"
+            f"no free state reaches the {goal_name}: every state of {goal_name} {goal!r} within {where} lies "
+            f"inside {', '.join(covering)}{thin}; move or shrink them"
         )
