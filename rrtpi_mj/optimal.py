@@ -240,6 +240,7 @@ def shortest_path(
             raise ConfigurationError(f"the start {tuple(start_arr.tolist())} lies inside {region!r}")
     if goal.contains(start_arr[None])[0]:
         return OptimalPath(start_arr[None], 0.0, 0.0, True)
+
     def in_box(points: np.ndarray) -> np.ndarray:
         return points[np.all((points >= low) & (points <= high), axis=1)]
 

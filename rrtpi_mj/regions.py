@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rrtpi_mj.errors import ConfigurationError
 
@@ -371,7 +372,7 @@ def region_from_dict(data: Mapping[str, Any]) -> Region:
     raise ConfigurationError(f"unknown region type {kind!r}; use 'box', 'disc' or 'capsule'")
 
 
-def clip_polygon(polygon: np.ndarray, lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
+def clip_polygon(polygon: np.ndarray, lo: ArrayLike, hi: ArrayLike) -> np.ndarray:
     """(K, 2) a polygon clipped to the box lo-hi (Sutherland-Hodgman), e.g. a region's outline
     drawn inside the state space; (0, 2) when they do not meet.
 
@@ -381,7 +382,8 @@ def clip_polygon(polygon: np.ndarray, lo: Sequence[float], hi: Sequence[float]) 
         lo, hi: (2,) the box's corners.
     """
     points = np.asarray(polygon, dtype=float).reshape(-1, 2)
-    for axis, bound, keep_below in ((0, lo[0], False), (0, hi[0], True), (1, lo[1], False), (1, hi[1], True)):
+    low, high = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    for axis, bound, keep_below in ((0, low[0], False), (0, high[0], True), (1, low[1], False), (1, high[1], True)):
         if len(points) == 0:
             break
         inside = points[:, axis] <= bound if keep_below else points[:, axis] >= bound
@@ -411,8 +413,8 @@ def find_point(
     inside: Sequence[SignedDistance],
     outside: Sequence[SignedDistance] = (),
     *,
-    lo: Sequence[float],
-    hi: Sequence[float],
+    lo: ArrayLike,
+    hi: ArrayLike,
 ) -> tuple[np.ndarray | None, float]:
     """A point strictly inside every ``inside`` set and strictly outside every ``outside`` one.
 
@@ -435,11 +437,13 @@ def find_point(
         lies within a set thinner than about that).
     """
     lo_arr, hi_arr = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-    if not np.all(lo_arr < hi_arr):
+    if not np.all(lo_arr <= hi_arr):
         return None, 0.0
     centres = ((lo_arr + hi_arr) / 2)[None]
     half = (hi_arr - lo_arr) / 2
-    for _ in range(MAX_LEVELS):
+    # A box flat on an axis (a region narrower than the floating-point spacing there) is one
+    # point: its centre, tested once.
+    for _ in range(1 if np.any(lo_arr == hi_arr) else MAX_LEVELS):
         radius = float(np.hypot(*half))
         keep = np.ones(len(centres), dtype=bool)
         found = np.ones(len(centres), dtype=bool)
@@ -454,7 +458,7 @@ def find_point(
         if found.any():
             return centres[int(np.argmax(found))].copy(), radius
         centres = centres[keep]
-        if len(centres) == 0:
+        if len(centres) == 0 or radius == 0:
             return None, 0.0
         if 4 * len(centres) > MAX_CELLS:
             return None, radius

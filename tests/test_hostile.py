@@ -304,9 +304,30 @@ BAD_INPUTS: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
     ("start in the goal", lambda: _paper(start=(95, 95)), ConfigurationError, "inside the goal"),
     (
         "start in goal and puddle (overlap)",
-        lambda: _paper(start=(60, 45), goal=Box((55, 40), (65, 50))),
+        lambda: _paper(start=(67, 45), goal=Box((65, 40), (75, 50))),
         ConfigurationError,
         "inside the goal",
+    ),
+    (
+        "goal walled off by puddles",
+        lambda: PuddleWorld(
+            (50, 50),
+            [
+                Box((0, 0), (100, 49.9)),
+                Box((0, 50.1), (100, 100)),
+                Box((0, 0), (49.9, 100)),
+                Box((50.1, 0), (100, 100)),
+            ],
+            controller="kinematic",
+        ),
+        ConfigurationError,
+        "no free state reaches the goal.*inside puddle 1, puddle 3 .none wider than",
+    ),
+    (
+        "goal wholly inside the puddle",
+        lambda: _paper(start=(60, 45), goal=Box((55, 40), (65, 50))),
+        ConfigurationError,
+        "no free state reaches the goal.*inside puddle 0",
     ),
     ("Box inverted", lambda: Box((5, 5), (1, 1)), ConfigurationError, "lo < hi on both axes.*swap or widen"),
     ("Box degenerate", lambda: Box((5, 5), (5, 9)), ConfigurationError, "lo < hi"),
@@ -320,12 +341,29 @@ BAD_INPUTS: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
     ("Disc radius a string", lambda: Disc((0, 0), "3"), ConfigurationError, "radius must be a positive number"),
     ("Capsule radius NaN", lambda: Capsule((0, 0), (1, 1), NAN), ConfigurationError, "positive finite"),
     (
-        "puddle out of bounds",
-        lambda: _paper(puddles=[Disc((99, 50), 5)]),
+        "puddle wholly out of bounds",
+        lambda: _paper(puddles=[Disc((120, 50), 5)]),
         ConfigurationError,
-        "partly outside the state space",
+        "puddle 0 .* lies wholly outside the state space",
     ),
-    ("goal out of bounds", lambda: _paper(goal=Box((90, 90), (110, 110))), ConfigurationError, "partly outside"),
+    (
+        "puddle touching the border from outside",
+        lambda: _paper(puddles=[Box((100, 0), (110, 10))]),
+        ConfigurationError,
+        "wholly outside the state space",
+    ),
+    (
+        "goal wholly out of bounds",
+        lambda: _paper(goal=Box((100, 100), (110, 110))),
+        ConfigurationError,
+        "wholly outside",
+    ),
+    (
+        "goal covered by a puddle across the border",
+        lambda: _paper(puddles=[Box((85, 85), (120, 120))]),
+        ConfigurationError,
+        "no free state reaches the goal.*inside puddle 0",
+    ),
     ("puddles not regions", lambda: _paper(puddles=["box"]), ConfigurationError, "must be a Box, Capsule or Disc"),
     ("puddles None", lambda: _paper(puddles=None), ConfigurationError, "puddles must be a list"),
     ("goal not a region", lambda: _paper(goal=5), ConfigurationError, "goal must be a Box, Capsule or Disc"),
@@ -434,14 +472,14 @@ BAD_INPUTS: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
     ("domain not a Domain", lambda: RRTPI("paper"), ConfigurationError, "domain must be a rrtpi_mj Domain"),
     ("iterations 0", lambda: RRTPI(_paper(), 30).run(0), ConfigurationError, "iterations must be an integer >= 1"),
     (
-        "g on 1 particle, skip",
-        lambda: _run(_paper, samples=200, particles=1, terminal_nearest="skip"),
+        "g on 1 particle, skip (the paper's sampling)",
+        lambda: _run(_paper, samples=200, particles=1, terminal_nearest="skip", pdf="paper"),
         RRSTStalledError,
         "use terminal_nearest='live'",
     ),
     (
-        "g on 1 particle, live",
-        lambda: _run(_paper, samples=200, particles=1),
+        "g on 1 particle, live (the paper's sampling)",
+        lambda: _run(_paper, samples=200, particles=1, pdf="paper"),
         RRSTStalledError,
         "use more particles",
     ),
@@ -461,7 +499,13 @@ BAD_INPUTS: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
         "reacher target outside the arena",
         lambda: Reacher(target=(0.29, 0.29)),
         ConfigurationError,
-        "partly outside the arena",
+        "out of reach",
+    ),
+    (
+        "reacher target covered by an obstacle",
+        lambda: Reacher.preset("easy", obstacles=[Disc((-0.15, 0.10), 0.06)]),
+        ConfigurationError,
+        "no free state reaches the target.*inside obstacle 0",
     ),
     ("reacher target NaN", lambda: Reacher(target=(NAN, 0.0)), ConfigurationError, "pair .x, y. of finite metres"),
     ("reacher target a string", lambda: Reacher(target="ab"), ConfigurationError, "pair .x, y. of metres"),
@@ -501,10 +545,10 @@ BAD_INPUTS: list[tuple[str, Callable[[], Any], type[Exception], str]] = [
     ("reacher noise_std 150", lambda: Reacher(noise_std=150.0), ConfigurationError, "noise_std 150 rad is too large"),
     ("reacher horizon 1e6", lambda: Reacher(horizon=10**6), ConfigurationError, "horizon must be an integer in"),
     (
-        "reacher obstacle outside the arena",
+        "reacher obstacle out of reach",
         lambda: Reacher(obstacles=[Disc((0.3, 0.0), 0.05)]),
         ConfigurationError,
-        "partly outside the arena",
+        "obstacle 0 .*lies wholly outside the fingertip's reach",
     ),
 ]
 
@@ -529,7 +573,7 @@ RUNS: list[tuple[str, Callable[[], Any]]] = [
     ("tolerance 10", lambda: _run(_paper, tolerance=10)),
     ("start on a puddle's edge", lambda: _run(_paper(start=(50.0, 40.0)))),
     (
-        "start walled in by puddles",
+        "start and goal walled in by puddles",
         lambda: _run(
             PuddleWorld(
                 (50, 50),
@@ -539,9 +583,14 @@ RUNS: list[tuple[str, Callable[[], Any]]] = [
                     Box((0, 0), (49.9, 100)),
                     Box((50.1, 0), (100, 100)),
                 ],
+                Box((50.02, 50.02), (50.08, 50.08)),
                 controller="kinematic",
             )
         ),
+    ),
+    (
+        "g on 1 particle, skip (regularised: no stall)",
+        lambda: _run(_paper, samples=200, particles=1, terminal_nearest="skip"),
     ),
     (
         "goal covering most of the space",
@@ -556,6 +605,9 @@ RUNS: list[tuple[str, Callable[[], Any]]] = [
             )
         ),
     ),
+    ("puddle across the border (a wall from it)", lambda: _run(_paper(puddles=[Capsule((30, 0), (30, 40), 8)]))),
+    ("puddle and goal across the border", lambda: _run(_paper(puddles=[Disc((99, 50), 5)], goal=Disc((100, 100), 8)))),
+    ("reacher obstacle past the arena wall", lambda: _run(Reacher(obstacles=[Disc((-0.25, 0.0), 0.1)]))),
     ("reacher shoulder 1e300 (wraps)", lambda: _run(Reacher(start=(1e300, 0.5)))),
     ("reacher mink step 10 m (clipped)", lambda: _run(Reacher(controller="mink", step=10.0))),
 ]

@@ -589,3 +589,209 @@ def test_regions_are_frozen():
     box = Box((0.0, 0.0), (1.0, 1.0))
     with pytest.raises(AttributeError):
         box.lo = (5.0, 5.0)  # type: ignore[misc]
+
+
+# -- signed distances, polygon clipping and the point search of the border checks --------------
+
+
+@pytest.mark.parametrize("region", REGIONS, ids=lambda r: r.kind)
+def test_signed_distance_against_a_dense_boundary(region):
+    """|sd| is the distance to a densely sampled boundary; its sign is contains()'s."""
+    # The outline's vertices lie on the boundary; its long edges (a Box's sides, a Capsule's
+    # straight sides) do too: sample along every edge of the closed outline.
+    corners = region.outline(2000)
+    corners = np.vstack([corners, corners[:1]])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(corners, axis=0), axis=1))])
+    at = np.linspace(0, arc[-1], 20000)
+    boundary = np.column_stack([np.interp(at, arc, corners[:, 0]), np.interp(at, arc, corners[:, 1])])
+    lo, hi = region.bounds()
+    rng = np.random.default_rng(0)
+    points = rng.uniform(lo - (hi - lo), hi + (hi - lo), size=(200, 2))
+    sd = region.signed_distance(points)
+    dist = np.linalg.norm(points[:, None] - boundary[None], axis=2).min(axis=1)
+    np.testing.assert_allclose(np.abs(sd), dist, atol=2e-3 * float(np.max(hi - lo)))
+    inside = region.contains(points)
+    assert np.all(sd[inside] < 0) and np.all(sd[~inside] >= 0)
+
+
+def test_clip_polygon_by_hand():
+    from rrtpi_mj.regions import clip_polygon
+
+    square = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    clipped = clip_polygon(square, (0.0, 0.0), (2.0, 2.0))
+    assert {tuple(p) for p in clipped} == {(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)}
+    assert clip_polygon(square, (5.0, 5.0), (6.0, 6.0)).shape == (0, 2)
+    np.testing.assert_array_equal(clip_polygon(square, (-2.0, -2.0), (2.0, 2.0)), square)
+    # A disc from the border: its clipped outline is the half disc, area pi r^2 / 2.
+    half = clip_polygon(Disc((30, 0), 8).outline(4096), (0, 0), (100, 100))
+    x, y = half[:, 0], half[:, 1]
+    area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
+    assert area == pytest.approx(math.pi * 64 / 2, rel=1e-5)
+    assert np.all(y >= 0)
+
+
+def test_find_point_certifies_empty_and_finds_thin_sets():
+    from rrtpi_mj.regions import find_point
+
+    box = Box((0, 0), (10, 10))
+    # a disc that only touches the box from outside: no common interior point, exhaustively
+    point, resolution = find_point([box.signed_distance, Disc((12, 5), 2).signed_distance], lo=(0, 0), hi=(10, 10))
+    assert point is None and resolution < 1e-5  # only cells at the touching point stay undecided
+    point, resolution = find_point([box.signed_distance, Disc((13, 5), 2).signed_distance], lo=(0, 0), hi=(10, 10))
+    assert point is None and resolution == 0.0  # apart: every cell dropped
+    # a sliver 0.01 wide between two hazards is found, and the point is really in it
+    left, right = Box((-1, -1), (4.995, 11)), Box((5.005, -1), (11, 11))
+    point, _ = find_point([box.signed_distance], [left.signed_distance, right.signed_distance], lo=(0, 0), hi=(10, 10))
+    assert point is not None and 4.995 < point[0] < 5.005
+    assert box.contains(point)[0] and not left.contains(point)[0] and not right.contains(point)[0]
+    # abutting hazards leave only a line (no clearance): refused, at a stated resolution
+    left, right = Box((-1, -1), (5, 11)), Box((5, -1), (11, 11))
+    point, resolution = find_point(
+        [box.signed_distance], [left.signed_distance, right.signed_distance], lo=(0, 0), hi=(10, 10)
+    )
+    assert point is None and 0 < resolution < 0.01
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    x=st.floats(-30, 130),
+    y=st.floats(-30, 130),
+    r=st.floats(0.5, 40),
+    hx=st.floats(-30, 130),
+    hy=st.floats(-30, 130),
+    hr=st.floats(0.5, 60),
+)
+def test_find_point_agrees_with_a_grid(x, y, r, hx, hy, hr):
+    """Disc goal ∩ box minus a disc hazard: found (and valid) whenever a fine grid sees a point
+    with clearance; when it says none exists, the grid sees none either."""
+    from rrtpi_mj.regions import find_point
+
+    space, goal, hazard = Box((0, 0), (100, 100)), Disc((x, y), r), Disc((hx, hy), hr)
+    point, resolution = find_point(
+        [goal.signed_distance, space.signed_distance], [hazard.signed_distance], lo=(0, 0), hi=(100, 100)
+    )
+    g = np.linspace(0, 100, 201)
+    grid = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    free = (
+        (goal.signed_distance(grid) < -0.3)
+        & (space.signed_distance(grid) < -0.3)
+        & (hazard.signed_distance(grid) > 0.3)
+    )
+    if point is not None:
+        assert goal.contains(point)[0] and space.contains(point)[0] and not hazard.contains(point)[0]
+    else:
+        assert not free.any(), (point, resolution)
+
+
+# -- robots with regions that cross the border ---------------------------------------------------
+
+
+def test_puddle_world_takes_a_wall_from_the_border_and_its_terminal_tests_hold():
+    from rrtpi_mj import RRTPI
+    from rrtpi_mj.domains import PuddleWorld, Terminal
+    from rrtpi_mj.invariants import result_violations
+
+    wall = Capsule((30, 0), (30, 40), 8)  # reaches y = -8: below the border
+    goal = Disc((100, 100), 12)  # a quarter of it lies in the space
+    world = PuddleWorld((10, 10), [wall], goal, controller="kinematic", step=2.0)
+    out = world.extend(np.array([[21.5, 2.0], [60.0, 60.0]]), np.array([[40.0, 2.0], [60.0, 62.0]]), None)
+    assert out.terminal.tolist() == [Terminal.HAZARD, Terminal.NONE]
+    assert 22 < out.next_states[0, 0] <= 23.5 and out.valid.all()
+    result = RRTPI(world, samples=1500, seed=0, particles=3000).run(2)
+    assert result_violations(result) == []
+    tree = result.trees[-1]
+    # Terminal codes against the geometry, by hand: |x - 30| < 8 and y < 40 + ... (the capsule),
+    # |s - (100, 100)| < 12 (the goal), every node inside the box.
+    s = tree.states
+    assert np.all((s >= 0) & (s <= 100))
+    dx = np.abs(s[:, 0] - 30)
+    in_wall = np.where(s[:, 1] <= 40, dx < 8, np.hypot(dx, s[:, 1] - 40) < 8)
+    in_goal = np.hypot(s[:, 0] - 100, s[:, 1] - 100) < 12
+    np.testing.assert_array_equal(tree.terminal == Terminal.GOAL, in_goal)
+    np.testing.assert_array_equal(tree.terminal == Terminal.HAZARD, in_wall & ~in_goal)
+    assert in_goal.any() and result.path_reaches_goal()
+
+
+def test_a_motion_past_the_border_enters_a_region_only_inside_the_space():
+    """A motion that strays within the bounds' slack past the border, into a part of a puddle
+    outside the space, does not end there: the regions count inside the space only, and the
+    next state's terminal code is always its own."""
+    from rrtpi_mj.controllers.base import LocalController
+    from rrtpi_mj.domains import PuddleWorld, StateSpace, Terminal
+
+    class Straight(LocalController):
+        step = 1.0
+
+        def move(self, states, targets, rng):
+            return np.stack([states, targets], axis=1)
+
+    # At x = 50.1868 the disc spans y in (100.004, 100.596): outside the space.
+    puddle = Disc((50.0, 100.3), 0.35)
+    world = PuddleWorld((10, 10), [puddle], Box((90, 0), (100, 10)), controller=Straight())
+    assert world.space == StateSpace((0.0, 0.0), (100.0, 100.0))
+    out = world.extend(np.array([[50.1868, 99.9], [50.0, 99.9]]), np.array([[50.1868, 100.008], [50.0, 100.008]]), None)
+    assert out.valid.all()
+    assert out.terminal.tolist() == [Terminal.NONE, Terminal.HAZARD]
+    np.testing.assert_array_equal(out.terminal, world.classify(out.next_states))
+    assert np.all(out.next_states[:, 1] <= 100)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(puddles=[Disc((120, 50), 5)]), "puddle 0 Disc.*lies wholly outside the state space"),
+        (dict(puddles=[Box((100, 0), (110, 10))]), "wholly outside"),  # touches the border from outside
+        (dict(goal=Box((100, 100), (110, 110))), "goal Box.*wholly outside"),
+        (dict(puddles=[Box((85, 85), (120, 120))]), "no free state reaches the goal.*inside puddle 0; move"),
+        (
+            dict(puddles=[Disc((20, 20), 3), Box((80, 80), (95, 101)), Box((95, 80), (101, 101))]),
+            "no free state reaches the goal.*inside puddle 1, puddle 2 .none wider than",
+        ),
+    ],
+)
+def test_puddle_world_refuses_only_what_cannot_work(kwargs, message):
+    from rrtpi_mj.domains import PuddleWorld
+
+    with pytest.raises(ConfigurationError, match=message):
+        PuddleWorld.preset("paper", controller="kinematic", **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(puddles=[Capsule((30, 0), (30, 40), 8)]),
+        dict(puddles=[Box((40, -10), (60, 50))]),
+        dict(goal=Box((90, 90), (110, 110))),
+        dict(puddles=[Disc((99, 50), 5)], goal=Disc((100, 100), 5)),
+        dict(puddles=[Box((80, 80), (95, 101))]),  # covers part of the goal: the rest is free
+    ],
+)
+def test_puddle_world_accepts_regions_across_the_border(kwargs):
+    from rrtpi_mj.domains import PuddleWorld
+
+    world = PuddleWorld.preset("paper", controller="kinematic", **kwargs)
+    assert world.config()["hazards"] == [p.to_dict() for p in world.hazards]
+
+
+def test_reacher_regions_count_within_reach():
+    """The fingertip's workspace is its reach annulus: an obstacle sticking out of it (or past
+    the arena's walls) is taken, one wholly out of reach refused, and so is a target whose every
+    reachable point lies in obstacles."""
+    from rrtpi_mj.domains import Reacher
+
+    inner, outer = Reacher.preset("easy").reach
+    # Half out of reach and past the arena wall at 0.3: taken.
+    Reacher.preset("easy", obstacles=[Disc((-outer, 0.0), 0.08), Disc((0.0, -0.25), 0.1)])
+    with pytest.raises(ConfigurationError, match="obstacle 0 Disc.*wholly outside the fingertip's reach"):
+        Reacher.preset("easy", obstacles=[Disc((outer + 0.06, 0.0), 0.05)])
+    with pytest.raises(ConfigurationError, match="obstacle 1 .*wholly outside the fingertip's reach"):
+        Reacher.preset("easy", obstacles=[Disc((0.06, 0.19), 0.04), Disc((0.0, 0.0), inner * 0.9)])
+    with pytest.raises(ConfigurationError, match="out of reach"):  # the target's own refusal stays
+        Reacher.preset("easy", target=(0.29, 0.29))
+    with pytest.raises(ConfigurationError, match="no free state reaches the target.*inside obstacle 0"):
+        Reacher.preset("easy", obstacles=[Disc((-0.15, 0.10), 0.06)])
+    # A target sticking out of reach with an obstacle over its reachable part only.
+    target = (outer, 0.0)
+    with pytest.raises(ConfigurationError, match="no free state reaches the target"):
+        Reacher.preset("easy", target=target, target_radius=0.03, obstacles=[Disc((outer, 0.0), 0.035)])
+    Reacher.preset("easy", target=target, target_radius=0.03, obstacles=[Disc((outer + 0.02, 0.0), 0.035)])

@@ -60,7 +60,8 @@ def test_tree_invariants(controller, terminal_nearest, batch):
 def test_no_duplicate_nodes(controller, terminal_nearest, batch):
     """A particle drawn again, or twice in one round, never adds a copy of a node."""
     world = small_world(controller)
-    pdf = ParticlePdf.from_value(world.space, None, 1500, np.random.default_rng(0))  # few particles
+    # few particles, sampled as the paper does (the regularised default never repeats a sample)
+    pdf = ParticlePdf.from_value(world.space, None, 1500, np.random.default_rng(0), kind="paper")
     tree, stats = construct_rrst(
         world, pdf.sample, 800, np.random.default_rng(1), terminal_nearest=terminal_nearest, batch=batch
     )

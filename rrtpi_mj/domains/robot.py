@@ -21,6 +21,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry, padded_bounds
 from rrtpi_mj.errors import ConfigurationError
@@ -535,8 +536,8 @@ def _decode(value: Any) -> Any:
 def check_regions(
     regions: Sequence[tuple[Region, str]],
     space: Callable[[np.ndarray], np.ndarray],
-    low: Sequence[float],
-    high: Sequence[float],
+    low: ArrayLike,
+    high: ArrayLike,
     where: str,
 ) -> None:
     """Refuse a region wholly outside the space, and a goal that no free state lies in.

@@ -12,6 +12,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from rrtpi_mj.domains.base import Domain, Terminal
+from rrtpi_mj.regions import clip_polygon
 from rrtpi_mj.rrst import Tree
 
 __all__ = [
@@ -44,6 +45,16 @@ def _terminal_grid(domain: Domain, resolution: int = 300) -> tuple[np.ndarray, n
     return xs, ys, domain.classify(np.column_stack([gx.ravel(), gy.ravel()])).reshape(resolution, resolution)
 
 
+def _outline(domain: Domain, region: Any, *, clip: bool) -> np.ndarray:
+    """A region's outline, clipped to the state space when it is drawn there (a region may
+    cross the border: only its part inside counts)."""
+    outline = region.outline(128)
+    if not clip:
+        return outline
+    clipped = clip_polygon(outline, domain.space.low, domain.space.high)
+    return clipped if len(clipped) >= 3 else outline  # a sliver too thin to clip: drawn as it is
+
+
 def _limits(ax: Axes, domain: Domain) -> None:
     low, high = domain.space.low, domain.space.high
     ax.set_xlim(low[0], high[0])
@@ -70,7 +81,7 @@ def draw_regions(ax: Axes, domain: Domain, *, workspace: bool = False) -> None:
             if code in seen:
                 style.pop("label")
             seen.add(Terminal(code))
-            ax.add_patch(Polygon(region.outline(128), closed=True, zorder=1, **style))
+            ax.add_patch(Polygon(_outline(domain, region, clip=not workspace), closed=True, zorder=1, **style))
         return
     xs, ys, codes = _terminal_grid(domain)
     for code in (Terminal.GOAL, Terminal.HAZARD):
@@ -130,7 +141,8 @@ def plot_value(ax: Axes, domain: Domain, value: Any, resolution: int = 200) -> N
     )
     if _in_state_space(domain):
         for region, _code in getattr(domain, "regions", []):
-            ax.add_patch(Polygon(region.outline(128), closed=True, fill=False, edgecolor="white", linewidth=1.0))
+            outline = _outline(domain, region, clip=True)
+            ax.add_patch(Polygon(outline, closed=True, fill=False, edgecolor="white", linewidth=1.0))
     else:
         cx, cy, codes = _terminal_grid(domain)
         ax.contour(cx, cy, (codes != 0).astype(float), levels=[0.5], colors="white", linewidths=1.0)
