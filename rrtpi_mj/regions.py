@@ -5,6 +5,11 @@ code (``x > 50 && x < 70``) and makes "entered the region" mean "strictly inside
 regions are convex, so a straight segment meets one in a single interval of its parameter,
 which is what ``segment_interval`` returns; the domains use it to detect terminal states
 along the physical motion, between substeps, and not only at the end of an extension.
+
+A region may cross the border of a robot's state space (a wall drawn from it): what counts is
+its part inside, region ∩ space. The robots check that each region meets the space, and that
+the goal has a free part, with ``find_point`` on the exact ``signed_distance`` of the regions;
+``clip_polygon`` draws a region's outline clipped to the space.
 """
 
 from __future__ import annotations

@@ -123,12 +123,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     command = "python scripts/no_stall.py " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
     configs = [tuple(int(x) for x in c.split("x")) for c in args.configs.split(",") if c]
+    # Seed by seed, every configuration of a seed together: a run cut short keeps them balanced.
     plan = [
         (controller, it, n, seed, pdf)
         for controller in args.controllers.split(",")
-        for it, n in configs
         for pdf in ("regularized", "paper")
         for seed in range(args.seeds if pdf == "regularized" else min(args.paper_seeds, args.seeds))
+        for it, n in configs
     ]
     jsonl = args.out.with_suffix(".jsonl")
     args.out.parent.mkdir(parents=True, exist_ok=True)
