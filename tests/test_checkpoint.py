@@ -175,8 +175,10 @@ def test_force_keeps_the_earlier_run_until_the_new_one_is_written(tmp_path, caps
     small = ["run", "puddle", "--controller", "kinematic", "--iterations", "1", "--quiet", "--no-figures"]
     assert main([*small, "--samples", "200", "--out", str(out)]) == 0
     before = (out / "metrics.json").read_text()
-    # A replacement that fails before any iteration is saved puts the earlier run back.
-    assert main([*small, "--samples", "300", "--particles", "3", "--out", str(out), "--force"]) == 2
+    # A replacement that fails before any iteration is saved puts the earlier run back (3
+    # particles sampled as the paper does stall the tree).
+    failing = ["--samples", "300", "--particles", "3", "--paper-sampling"]
+    assert main([*small, *failing, "--out", str(out), "--force"]) == 2
     assert "no iteration had finished" not in capsys.readouterr().err  # the earlier run is back instead
     assert (out / "metrics.json").read_text() == before
     assert not (tmp_path / ".run.replaced").exists()

@@ -299,7 +299,7 @@ def test_pickles(reachers, controller):
 BAD = [
     (dict(target=(0.26, 0.0), target_radius=0.01), "out of reach"),
     (dict(target=(0.0, 0.01), target_radius=0.02), "out of reach"),
-    (dict(target=(0.5, 0.5)), "outside the arena"),
+    (dict(target=(0.5, 0.5)), "out of reach"),
     (dict(target=(0.1,)), "pair"),
     (dict(target="here"), "pair"),
     (dict(target_radius=-0.1), "positive"),
@@ -308,7 +308,7 @@ BAD = [
     (dict(start=(1.8326, 1.442)), "inside the goal"),
     (dict(obstacles=[Disc((0.225, 0.0575), 0.02)]), "inside an obstacle"),
     (dict(obstacles=["disc"]), "must be a Box, Capsule or Disc"),
-    (dict(obstacles=[Box((0.2, 0.2), (0.4, 0.4))]), "outside the arena"),
+    (dict(obstacles=[Box((0.2, 0.2), (0.4, 0.4))]), "obstacle 0 .*wholly outside the fingertip's reach"),
     (dict(controller="lqr"), "unknown controller 'lqr'"),
     (dict(step=0), "step must be positive"),
     (dict(noise_std=-1), "noise_std"),
