@@ -182,10 +182,19 @@ def test_errors():
     with pytest.raises(ConfigurationError, match="inside a hazard"):
         grid_optimal_path(inside, 64)
     # an obstacle that covers the whole target, with a margin: no path can touch the target
-    covered = Reacher(target=(-0.15, 0.10), target_radius=0.03, obstacles=[Disc((-0.15, 0.10), 0.06)])
+    # (the robots refuse such a layout when built, so it is set on a built one here)
+    over = Disc((-0.15, 0.10), 0.06)
+    with pytest.raises(ConfigurationError, match="no free state reaches the target"):
+        Reacher(target=(-0.15, 0.10), target_radius=0.03, obstacles=[over])
+    covered = Reacher(target=(-0.15, 0.10), target_radius=0.03)
+    covered.hazards = (over,)
     with pytest.raises(ConfigurationError, match="cannot be reached"):
         grid_optimal_path(covered, 64)
     # the point mass's goal walled off by a puddle that holds it
-    walled = PuddleWorld(puddles=[Box((80, 80), (100, 100))], goal=Box((90, 90), (95, 95)), controller="kinematic")
+    wall = Box((80, 80), (100, 100))
+    with pytest.raises(ConfigurationError, match="no free state reaches the goal"):
+        PuddleWorld(puddles=[wall], goal=Box((90, 90), (95, 95)), controller="kinematic")
+    walled = PuddleWorld(goal=Box((90, 90), (95, 95)), controller="kinematic")
+    walled.hazards = (wall,)
     with pytest.raises(ConfigurationError, match="cannot be reached"):
         grid_optimal_path(walled, 64)

@@ -107,8 +107,9 @@ def test_every_edge_is_a_transition_of_the_generative_model(controller):
     d = tree.experience()
     np.testing.assert_array_equal(d.states, tree.states[parents])
     np.testing.assert_array_equal(d.rewards, tree.rewards[1:])
-    if controller == "kinematic":  # deterministic and exact: the recorded end is the node
-        np.testing.assert_array_equal(d.next_states, tree.states[1:])
+    if controller == "kinematic":  # deterministic: the recorded end is the node, up to the
+        # rounding of parent + (node - parent) on a re-simulated connection (an ulp)
+        np.testing.assert_allclose(d.next_states, tree.states[1:], rtol=0, atol=1e-12)
     else:  # a connection's recorded end is where its simulation toward the node ended
         assert tree.arrivals is not None
         moved = np.any(d.next_states != tree.states[1:], axis=1)

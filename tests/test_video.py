@@ -21,7 +21,9 @@ from rrtpi_mj.viz.video import parse_size, render_video, replay_path
 @pytest.fixture(scope="module")
 def puddle_run():
     world = PuddleWorld.preset("paper", controller="pd")
-    return RRTPI(world, samples=80, particles=500, seed=0).run(iterations=1)
+    # The paper's sampling: this tiny tree's best path is one that moves (the frame counts and
+    # colours below are read along it).
+    return RRTPI(world, samples=80, particles=500, seed=0, pdf="paper").run(iterations=1)
 
 
 def decode(path) -> np.ndarray:
