@@ -2,10 +2,13 @@
 
 From a state s the policy tries K candidate extensions with ``domain.extend`` (the same local
 controller, and so the same physics, that grew the trees): toward K targets evenly spaced on
-a circle (a sphere, for d > 2) of radius ``radius`` around s. It takes the extension with the
-highest r + gamma V(s') (V(s') = 0 at a terminal s', as FPE's targets), breaking exact ties at
-random, and repeats from s' until a terminal state or ``max_steps``. This is the policy a user
-deploys; the tree path (``Result.best_path``) is the paper's metric.
+a circle (a sphere, for d > 2) of radius ``radius`` around s, and, when it is given the
+tree's nodes, toward the ``node_candidates`` nodes nearest s (the controller moves at most one
+step toward each). It takes the extension with the highest r + gamma V(s') (V(s') = 0 at a
+terminal s', as FPE's targets), breaking exact ties at random, and repeats from s' until a
+terminal state or ``max_steps``. The nodes only add candidate motions: the choice among them
+is always made by V, never by the tree's paths. This is the policy a user deploys; the tree
+path (``Result.best_path``) is the paper's metric.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ class Rollout:
         stopped: "terminal", "cap" (max_steps) or "stuck" (no candidate could move).
         length: the path's length in the state space (wrapped coordinates the short way).
         discounted_return: sum of gamma^t r_t.
+        targets: (K - 1, d) the target each chosen extension steered toward (replaying
+            ``domain.controller.move(path[i], targets[i])`` without noise gives its motion).
     """
 
     path: np.ndarray
@@ -46,6 +51,7 @@ class Rollout:
     stopped: str
     length: float
     discounted_return: float
+    targets: np.ndarray | None = None
 
     @property
     def reached_goal(self) -> bool:
@@ -69,6 +75,8 @@ class GreedyPolicy:
         max_steps: the cap on transitions per rollout (default: 4 times the state space's
             diagonal over the radius).
         mask_terminal: V(s') = 0 at terminal s' (as in FPE's default).
+        nodes: (n, d) states to steer toward (e.g. the tree's nodes), or None.
+        node_candidates: how many of the nodes nearest the state become candidate targets.
     """
 
     def __init__(
@@ -81,6 +89,8 @@ class GreedyPolicy:
         radius: float | None = None,
         max_steps: int | None = None,
         mask_terminal: bool = True,
+        nodes: np.ndarray | None = None,
+        node_candidates: int = 8,
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
@@ -114,18 +124,40 @@ class GreedyPolicy:
             self._directions = None  # random directions each step
         self._low = np.where(space.wrap, -np.inf, space.low)
         self._high = np.where(space.wrap, np.inf, space.high)
+        self.node_candidates = positive_int(node_candidates, "node_candidates", minimum=0, maximum=MAX_CANDIDATES)
+        self.nodes = None if nodes is None else _check_nodes(nodes, d)
+
+    def nearest_nodes(self, state: np.ndarray) -> np.ndarray:
+        """(m, d) up to ``node_candidates`` given nodes nearest ``state`` that lie farther than
+        the domain's ``min_move`` from it (m = 0 without nodes)."""
+        if self.nodes is None or self.node_candidates == 0:
+            return np.empty((0, self.domain.space.dim))
+        dist = self.domain.space.distance(self.nodes, state[None])
+        far = np.flatnonzero(dist > max(self.domain.min_move, 1e-12))
+        k = min(self.node_candidates, len(far))
+        if k == 0:
+            return np.empty((0, self.domain.space.dim))
+        pick = far[np.argpartition(dist[far], k - 1)[:k]] if k < len(far) else far
+        return self.nodes[np.sort(pick)]
 
     def targets(self, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """(K, d) the candidate targets around ``state`` (kept inside non-wrapped bounds)."""
+        """(K + m, d) the candidate targets around ``state`` (kept inside non-wrapped bounds),
+        then the nearest nodes."""
         if self._directions is not None:
             directions = self._directions
         else:
             directions = rng.normal(size=(self.candidates, self.domain.space.dim))
             directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-        return np.clip(state + self.radius * directions, self._low, self._high)
+        around = np.clip(state + self.radius * directions, self._low, self._high)
+        return np.concatenate([around, self.nearest_nodes(state)])
 
     def step(self, state: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float, int] | None:
         """One greedy transition from ``state``: (next state, reward, Terminal code), or None if stuck."""
+        outcome = self._step(state, rng)
+        return None if outcome is None else outcome[:3]
+
+    def _step(self, state: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float, int, np.ndarray] | None:
+        """``step``, with the chosen target last."""
         state = np.asarray(state, dtype=float)
         targets = self.targets(state, rng)
         out = self.domain.extend(np.tile(state, (len(targets), 1)), targets, rng)
@@ -138,7 +170,7 @@ class GreedyPolicy:
         best = np.flatnonzero(score >= score.max() - 1e-12)
         k = int(best[0] if len(best) == 1 else rng.choice(best))
         next_state = self.domain.space.normalize(out.next_states[k])
-        return next_state, float(out.rewards[k]), int(out.terminal[k])
+        return next_state, float(out.rewards[k]), int(out.terminal[k]), targets[k]
 
     def rollout(self, start: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Rollout:
         """Run the policy from ``start`` (default the domain's) until terminal, stuck or the cap."""
@@ -156,21 +188,35 @@ class GreedyPolicy:
         code = int(self.domain.classify(state[None])[0])
         states: list[np.ndarray] = [state]
         rewards: list[float] = []
+        chosen: list[np.ndarray] = []
         stopped = "terminal" if code else "cap"
         while not code and len(rewards) < self.max_steps:
-            outcome = self.step(state, rng)
+            outcome = self._step(state, rng)
             if outcome is None:
                 stopped = "stuck"
                 break
-            state, reward, code = outcome
+            state, reward, code, target = outcome
             states.append(state)
             rewards.append(reward)
+            chosen.append(target)
             if code:
                 stopped = "terminal"
         path = np.asarray(states)
         r = np.asarray(rewards, dtype=float)
         discounted = float(np.sum(r * self.gamma ** np.arange(len(r)))) if len(r) else 0.0
-        return Rollout(path, r, code, stopped, space.path_length(path), discounted)
+        targets = np.asarray(chosen).reshape(len(chosen), space.dim)
+        return Rollout(path, r, code, stopped, space.path_length(path), discounted, targets)
+
+
+def _check_nodes(nodes: Any, dim: int) -> np.ndarray:
+    """(n, d) finite float nodes, or a ConfigurationError."""
+    try:
+        arr = np.asarray(nodes, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"nodes must be an (n, {dim}) array of states") from None
+    if arr.ndim != 2 or arr.shape[1] != dim or not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"nodes must be an (n, {dim}) array of finite states, got shape {arr.shape}")
+    return arr
 
 
 def noisy_domain(domain: Any, noise_std: float) -> Any:

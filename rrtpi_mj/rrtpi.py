@@ -12,6 +12,7 @@ import numpy as np
 from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
+from rrtpi_mj.mdp import PAPER
 from rrtpi_mj.particles import ParticlePdf
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
 from rrtpi_mj.rewire import check_rewire_factor
@@ -172,11 +173,14 @@ class Result:
     def policy(self, iteration: int = -1, **options: Any) -> GreedyPolicy:
         """The closed-loop greedy policy on V of an iteration (default the last).
 
-        ``options`` go to ``rrtpi_mj.policy.GreedyPolicy`` (candidates, radius, max_steps, ...).
+        ``options`` go to ``rrtpi_mj.policy.GreedyPolicy`` (candidates, radius, max_steps, ...);
+        its candidates include steering toward the 8 nodes of that iteration's tree nearest
+        the state (``nodes``, ``node_candidates``).
         """
         i = self._iteration(iteration)
         options.setdefault("gamma", self.config.get("gamma", self.domain.gamma))
         options.setdefault("mask_terminal", self.config.get("mask_terminal", True))
+        options.setdefault("nodes", self.trees[i].states)
         return GreedyPolicy(self.domain, self.values[i], **options)
 
     def rollout(
@@ -228,11 +232,13 @@ class RRTPI:
         samples: nodes added to each tree, >= 1.
         seed: the seed of every random choice (same seed, same result, bit for bit).
         particles: M, the size of the particle set for g.
-        regressor: any scikit-learn regressor for V (default a regression tree,
-            ``min_samples_split=30``, as in the paper's code).
+        regressor: any scikit-learn regressor for V (default the domain's MDP's: on the
+            paper's MDP a regression tree, ``min_samples_split=30``, as in the paper's code;
+            on the control MDP an ``EnvelopeRegressor``; see ``rrtpi_mj.mdp``).
         gamma: the discount; default the domain's.
         tolerance: FPE stops when V changes by less than this on the samples (sup norm).
-        max_fpe_iterations: FPE's cap on regressions per iteration.
+        max_fpe_iterations: FPE's cap on regressions per iteration (default the domain's
+            MDP's: 500 on the paper's, 1000 on the control MDP).
         fpe_patience: FPE also stops after this many iterations without a new minimum of
             the change (None: never); see ``fitted_policy_evaluation``.
         mask_terminal: V(s') = 0 at terminal s' (False: the paper code's unmasked targets).
@@ -262,7 +268,7 @@ class RRTPI:
         regressor: Any | None = None,
         gamma: float | None = None,
         tolerance: float = 1e-3,
-        max_fpe_iterations: int = 500,
+        max_fpe_iterations: int | None = None,
         fpe_patience: int | None = 20,
         mask_terminal: bool = True,
         warm_start: bool = True,
@@ -278,6 +284,9 @@ class RRTPI:
         samples = positive_int(samples, "samples", maximum=MAX_SAMPLES)
         particles = positive_int(particles, "particles", maximum=MAX_SAMPLES)
         batch = check_batch(batch)
+        mdp = getattr(domain, "mdp", PAPER)
+        if max_fpe_iterations is None:
+            max_fpe_iterations = mdp.max_fpe_iterations
         max_fpe_iterations = positive_int(max_fpe_iterations, "max_fpe_iterations")
         seed = positive_int(seed, "seed", minimum=0)
         if fpe_patience is not None:
@@ -292,6 +301,8 @@ class RRTPI:
             raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
         if best not in BEST_LEAF_RULES:
             raise ConfigurationError(f"best must be one of {BEST_LEAF_RULES}, got {best!r}")
+        if regressor is None and mdp.regressor != "tree":
+            regressor = mdp.make_regressor(domain)
         if regressor is not None:
             prepare_regressor(regressor)  # refuse a non-estimator now, not after the first tree
         for name, flag in (("mask_terminal", mask_terminal), ("warm_start", warm_start)):

@@ -91,9 +91,9 @@ class PuddleWorld(Robot):
             straight step, no physics), or a LocalController instance (which brings its own
             step, noise and horizon).
         step: the local controller's largest move per extension (default 1).
-        gamma: the discount factor, in [0, 1).
+        gamma: the discount factor, in [0, 1) (default the MDP's).
         bounds: ((x_lo, y_lo), (x_hi, y_hi)) of the state space.
-        step_reward, goal_reward, puddle_reward: the rewards.
+        step_reward, goal_reward, puddle_reward: the rewards (default the MDP's).
         noise_std: Gaussian setpoint noise of the pd controller, paper units (default 0), at
             most the state space's diagonal.
         horizon: physics steps per pd extension (default 30, at most MAX_HORIZON).
@@ -102,6 +102,8 @@ class PuddleWorld(Robot):
             ``root_y`` (the planning state is their positions) and, for the pd controller,
             exactly two ``<position>`` actuators, on root_x then root_y; the puddles and the
             goal are added as visual geoms, and a top-down camera "top" if it has none.
+        mdp: the reward model, "paper" (gamma 0.9, -1 per step, +100 goal, -30 puddle) or
+            "control" (one whose V steers the closed-loop policy; see ``rrtpi_mj.mdp``).
 
     Raises:
         ConfigurationError: on any invalid argument, with what to change.
@@ -134,14 +136,15 @@ class PuddleWorld(Robot):
         *,
         controller: str | LocalController = "pd",
         step: float | None = None,
-        gamma: float = 0.9,
+        gamma: float | None = None,
         bounds: Sequence[Sequence[float]] = ((0.0, 0.0), (100.0, 100.0)),
-        step_reward: float = -1.0,
-        goal_reward: float = 100.0,
-        puddle_reward: float = -30.0,
+        step_reward: float | None = None,
+        goal_reward: float | None = None,
+        puddle_reward: float | None = None,
         noise_std: float | None = None,
         horizon: int | None = None,
         model: str | os.PathLike[str] | None = None,
+        mdp: str = "paper",
     ) -> None:
         self._record_args(locals())
         if model is not None:
@@ -149,8 +152,7 @@ class PuddleWorld(Robot):
             self._args["model"] = str(model_file(model).resolve())
         lo, hi = point_mass_bounds(bounds)
         self.space = StateSpace(lo, hi)
-        self._set_gamma(gamma)
-        self._set_rewards(step_reward, goal_reward, puddle_reward)
+        self._set_mdp(mdp, gamma, step_reward, goal_reward, puddle_reward)
 
         if goal is None:
             goal = Box((90.0, 90.0), (100.0, 100.0))

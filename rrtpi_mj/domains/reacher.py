@@ -88,11 +88,12 @@ class Reacher(Robot):
             IK joint targets), or a LocalController instance.
         step: the controller's step: radians for pd (default 0.1), metres for mink
             (default 0.02).
-        gamma: the discount factor, in [0, 1).
-        step_reward, goal_reward, obstacle_reward: the rewards.
+        gamma: the discount factor, in [0, 1) (default the MDP's).
+        step_reward, goal_reward, obstacle_reward: the rewards (default the MDP's).
         noise_std: Gaussian noise on the servo setpoints per extension, radians (default 0,
             at most MAX_NOISE).
         horizon: physics steps per extension (default 25, i.e. 0.5 s; at most MAX_HORIZON).
+        mdp: the reward model, "paper" or "control" (see ``rrtpi_mj.mdp``).
 
     Raises:
         ConfigurationError: on any invalid argument, with what to change.
@@ -130,16 +131,16 @@ class Reacher(Robot):
         *,
         controller: str | LocalController = "pd",
         step: float | None = None,
-        gamma: float = 0.9,
-        step_reward: float = -1.0,
-        goal_reward: float = 100.0,
-        obstacle_reward: float = -30.0,
+        gamma: float | None = None,
+        step_reward: float | None = None,
+        goal_reward: float | None = None,
+        obstacle_reward: float | None = None,
         noise_std: float | None = None,
         horizon: int | None = None,
+        mdp: str = "paper",
     ) -> None:
         self._record_args(locals())
-        self._set_gamma(gamma)
-        self._set_rewards(step_reward, goal_reward, obstacle_reward)
+        self._set_mdp(mdp, gamma, step_reward, goal_reward, obstacle_reward)
         xml = reacher_xml_path()
         spec = load_spec(xml)
         self._kinematics(compile_spec(spec, xml))

@@ -24,6 +24,7 @@ import numpy as np
 
 from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry, padded_bounds
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.mdp import PAPER, MDP, get_mdp
 from rrtpi_mj.regions import Region, region_from_dict
 from rrtpi_mj.validation import finite_float, positive_int
 
@@ -124,6 +125,8 @@ class Robot(Domain):
     step_reward: float
     goal_reward: float
     hazard_reward: float
+    #: the reward model and the RRTPI settings it recommends (rrtpi_mj.mdp)
+    mdp: MDP = PAPER
 
     @abc.abstractmethod
     def workspace(self, states: np.ndarray) -> np.ndarray:
@@ -246,6 +249,14 @@ class Robot(Domain):
                 )
             rewards.append(number)
         self.step_reward, self.goal_reward, self.hazard_reward = rewards
+
+    def _set_mdp(
+        self, mdp: str, gamma: float | None, step: float | None, goal: float | None, hazard: float | None
+    ) -> None:
+        """The MDP named ``mdp``, with the gamma and rewards given overriding its own."""
+        self.mdp = get_mdp(mdp)
+        self._set_gamma(self.mdp.gamma if gamma is None else gamma)
+        self._set_rewards(*self.mdp.rewards(self.gamma, step, goal, hazard)[1:])
 
     def _set_gamma(self, gamma: float) -> None:
         self.gamma = finite_float(gamma, "gamma")
@@ -493,6 +504,7 @@ class Robot(Domain):
             "controller_config": self.controller.config(),
             "step": self.step,
             "gamma": self.gamma,
+            "mdp": self.mdp.name,
             "rewards": {"step": self.step_reward, "goal": self.goal_reward, self.hazard_name: self.hazard_reward},
         }
 
