@@ -125,8 +125,8 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
     group.add_argument(
         "--max-fpe-iterations",
         type=_positive_int,
-        default=500,
-        help="FPE's cap on regressions per iteration (default 500)",
+        default=None,
+        help="FPE's cap on regressions per iteration (default the MDP's: 500 paper, 1000 control)",
     )
     out = parser.add_argument_group("output")
     out.add_argument(
@@ -184,6 +184,21 @@ def _add_robot_parser(robots: Any, name: str) -> None:
     )
     world.add_argument(
         "--horizon", type=_positive_int, default=None, help="physics steps per extension (default: the robot's)"
+    )
+    world.add_argument(
+        "--mdp",
+        choices=("paper", "control"),
+        default="paper",
+        help="the reward model: paper (gamma 0.9, -1 per step, +100 goal, -30 hazard; the default) or control "
+        "(gamma 0.98, hazard below every path's return, envelope regressor: a V the closed-loop policy follows; "
+        "see rrtpi_mj.mdp)",
+    )
+    world.add_argument(
+        "--policy-starts",
+        type=_non_negative_int,
+        default=None,
+        help="also roll the policy out from this many random starts and record its reach rate and length ratio "
+        "in metrics.json (default 20 with --mdp control, else 0)",
     )
     _add_algorithm_options(parser, cls.DEFAULT_BEST)
 
@@ -554,6 +569,8 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
             overrides[option] = getattr(args, option)
     if args.noise_std:
         overrides["noise_std"] = args.noise_std
+    if getattr(args, "mdp", "paper") != "paper":
+        overrides["mdp"] = args.mdp
     world = robot_class(name).preset(args.preset, **overrides)
     rrtpi = RRTPI(
         world,
@@ -641,6 +658,11 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     optimum = optimal_length(world)
     if saved is not None:
         extra["resumed_after_iteration"] = len(saved.trees)
+    policy_starts = getattr(args, "policy_starts", None)
+    if policy_starts is None:
+        policy_starts = 20 if getattr(args, "mdp", "paper") == "control" else 0
+    if policy_starts:
+        extra["policy"] = _policy_from_random_starts(result, world, policy_starts, args.seed)
     write_run(
         result,
         out,
@@ -676,10 +698,34 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         f"closed-loop policy on V: length {rollout.length:.2f}{ratio(rollout.length)}, "
         f"{'reaches' if rollout.reached_goal else 'does not reach'} the goal ({rollout.stopped}, {rollout.steps} steps)"
     )
+    if "policy" in extra:
+        measured, mean = extra["policy"], extra["policy"]["mean_ratio_to_optimum"]
+        print(
+            f"closed-loop policy from {measured['starts']} random starts: reaches the goal from "
+            f"{100 * measured['reach_rate']:.0f}%" + (f", {mean:.3f} x the optimum from each start" if mean else "")
+        )
     print(f"wrote {out}/")
     if args.video:
         return _render(out, None, 30, "640x480", None, args.quiet)
     return 0
+
+
+def _policy_from_random_starts(result: Any, world: Any, n: int, seed: int) -> dict[str, Any]:
+    """The policy's reach rate and length ratio (to the optimum from each start) from n random starts."""
+    import numpy as np
+
+    from rrtpi_mj.errors import ConfigurationError
+    from rrtpi_mj.optimal import optimal_path
+    from rrtpi_mj.policy import evaluate_policy, random_starts
+
+    def optimum(start: Any) -> float | None:
+        try:
+            return optimal_path(world.with_options(start=tuple(start.tolist()))).length
+        except ConfigurationError:
+            return None
+
+    starts = random_starts(world, n, np.random.default_rng([seed, 13]))
+    return {"seed": seed, **evaluate_policy(result.policy(), starts, seed=seed, optimum=optimum).to_dict()}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

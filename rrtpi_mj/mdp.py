@@ -51,6 +51,7 @@ class MDP:
         neighbors: the envelope's k.
         max_fpe_iterations: FPE's default cap on regressions per iteration (the tolerance
             and the plateau rule are RRTPI's own defaults).
+        accumulate: RRTPI's default: evaluate V on the experience of every tree so far.
     """
 
     name: str
@@ -62,6 +63,7 @@ class MDP:
     regressor: str = "tree"
     neighbors: int = 8
     max_fpe_iterations: int = 500
+    accumulate: bool = False
 
     def rewards(
         self,
@@ -122,6 +124,7 @@ CONTROL = MDP(
     regressor="envelope",
     neighbors=8,
     max_fpe_iterations=1000,
+    accumulate=True,
 )
 MDPS: dict[str, MDP] = {"paper": PAPER, "control": CONTROL}
 
@@ -144,6 +147,7 @@ def paper_mdp_slope(steps: int, gamma: float = 0.9, step_reward: float = -1.0, g
     ``step_reward (1 - gamma^(T-1)) / (1 - gamma) + gamma^(T-1) goal_reward``; this is the
     difference a greedy policy sees between two states one step apart on an optimal path.
     """
+
     def ret(t: int) -> float:
         return step_reward * (1 - gamma ** (t - 1)) / (1 - gamma) + gamma ** (t - 1) * goal_reward
 

@@ -14,6 +14,7 @@ path (``Result.best_path``) is the paper's metric.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +25,7 @@ from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction
 from rrtpi_mj.validation import finite_float, positive_int
 
-__all__ = ["GreedyPolicy", "Rollout"]
+__all__ = ["GreedyPolicy", "PolicyEvaluation", "Rollout", "evaluate_policy", "random_starts"]
 
 #: the most candidate extensions one policy step may try (each is a simulated extension)
 MAX_CANDIDATES = 4096
@@ -232,3 +233,96 @@ def noisy_domain(domain: Any, noise_std: float) -> Any:
     if with_options is None:
         raise ConfigurationError(f"{type(domain).__name__} cannot add actuator noise; pass noise_std=0")
     return with_options(noise_std=float(noise_std))
+
+
+@dataclass(frozen=True)
+class PolicyEvaluation:
+    """The closed-loop policy measured from many starts.
+
+    Attributes:
+        starts: (n, d) the starts.
+        reached: (n,) whether each rollout reached the goal.
+        hazard: (n,) whether it ended in a hazard.
+        lengths: (n,) the rollouts' lengths.
+        optima: (n,) the optimal path's length from each start (NaN where unknown).
+    """
+
+    starts: np.ndarray
+    reached: np.ndarray
+    hazard: np.ndarray
+    lengths: np.ndarray
+    optima: np.ndarray
+
+    @property
+    def reach_rate(self) -> float:
+        return float(np.mean(self.reached)) if len(self.reached) else float("nan")
+
+    @property
+    def ratios(self) -> np.ndarray:
+        """(m,) length / optimum of the rollouts that reached the goal (and have an optimum > 0)."""
+        ok = self.reached & np.isfinite(self.optima) & (self.optima > 0)
+        return self.lengths[ok] / self.optima[ok]
+
+    @property
+    def mean_ratio(self) -> float | None:
+        """The mean of ``ratios``, None when no rollout reached the goal."""
+        ratios = self.ratios
+        return float(np.mean(ratios)) if len(ratios) else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-able summary (for metrics.json)."""
+        return {
+            "starts": len(self.reached),
+            "reach_rate": self.reach_rate,
+            "hazard_rate": float(np.mean(self.hazard)) if len(self.hazard) else float("nan"),
+            "mean_ratio_to_optimum": self.mean_ratio,
+            "max_ratio_to_optimum": float(np.max(self.ratios)) if len(self.ratios) else None,
+        }
+
+
+def random_starts(domain: Domain, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, d) states drawn uniformly from the state space outside every terminal region.
+
+    Raises:
+        ConfigurationError: if 1000 n draws found fewer than n such states.
+    """
+    n = positive_int(n, "starts", minimum=0)
+    found: list[np.ndarray] = []
+    for _ in range(1000):
+        if sum(len(f) for f in found) >= n:
+            break
+        draws = domain.space.sample_uniform(max(n, 16), rng)
+        found.append(draws[domain.classify(draws) == Terminal.NONE])
+    states = np.concatenate(found) if found else np.empty((0, domain.space.dim))
+    if len(states) < n:
+        raise ConfigurationError(f"found only {len(states)} of {n} starts outside the terminal regions")
+    return states[:n]
+
+
+def evaluate_policy(
+    policy: GreedyPolicy,
+    starts: np.ndarray,
+    *,
+    seed: int = 0,
+    optimum: Callable[[np.ndarray], float | None] | None = None,
+) -> PolicyEvaluation:
+    """Roll ``policy`` out from every start (rollout i with seed ``(seed, i)``).
+
+    Args:
+        policy: the policy (its domain's noise is the rollouts').
+        starts: (n, d) the starts.
+        seed: the rollouts' randomness.
+        optimum: the optimal path length from a start (e.g. from ``rrtpi_mj.optimal``), or None.
+    """
+    starts = np.asarray(starts, dtype=float).reshape(-1, policy.domain.space.dim)
+    reached, hazard, lengths, optima = [], [], [], []
+    for i, start in enumerate(starts):
+        rollout = policy.rollout(start, np.random.default_rng([seed, i]))
+        reached.append(rollout.reached_goal)
+        hazard.append(rollout.terminal == Terminal.HAZARD)
+        lengths.append(rollout.length)
+        best = None if optimum is None else optimum(start)
+        optima.append(np.nan if best is None else float(best))
+    return PolicyEvaluation(
+        starts, np.asarray(reached, bool), np.asarray(hazard, bool), np.asarray(lengths), np.asarray(optima)
+    )

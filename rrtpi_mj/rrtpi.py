@@ -11,7 +11,7 @@ import numpy as np
 
 from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
+from rrtpi_mj.fpe import Experience, ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.mdp import PAPER
 from rrtpi_mj.particles import ParticlePdf
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
@@ -174,13 +174,15 @@ class Result:
         """The closed-loop greedy policy on V of an iteration (default the last).
 
         ``options`` go to ``rrtpi_mj.policy.GreedyPolicy`` (candidates, radius, max_steps, ...);
-        its candidates include steering toward the 8 nodes of that iteration's tree nearest
-        the state (``nodes``, ``node_candidates``).
+        its candidates include steering toward the 8 nodes nearest the state of that
+        iteration's tree (with ``accumulate``, of every tree so far; ``nodes``,
+        ``node_candidates``).
         """
         i = self._iteration(iteration)
         options.setdefault("gamma", self.config.get("gamma", self.domain.gamma))
         options.setdefault("mask_terminal", self.config.get("mask_terminal", True))
-        options.setdefault("nodes", self.trees[i].states)
+        trees = self.trees[: i % len(self.trees) + 1] if self.config.get("accumulate") else [self.trees[i]]
+        options.setdefault("nodes", np.concatenate([t.states for t in trees]))
         return GreedyPolicy(self.domain, self.values[i], **options)
 
     def rollout(
@@ -220,6 +222,14 @@ class Result:
         return self.path_reaches_goal()
 
 
+def accumulated_experience(trees: Sequence[Tree]) -> Experience:
+    """The experience tuples of all ``trees``, in order (one tree: its own D)."""
+    parts = [tree.experience() for tree in trees]
+    if len(parts) == 1:
+        return parts[0]
+    return Experience(*(np.concatenate([getattr(p, name) for p in parts]) for name in Experience._fields))
+
+
 class RRTPI:
     """Policy iteration with RRST samples (Algorithm 3).
 
@@ -243,6 +253,11 @@ class RRTPI:
             the change (None: never); see ``fitted_policy_evaluation``.
         mask_terminal: V(s') = 0 at terminal s' (False: the paper code's unmasked targets).
         warm_start: start each FPE from the previous iteration's V (the first from 0).
+        accumulate: evaluate V on the experience of every tree so far (D_1 + ... + D_i)
+            instead of the latest tree's alone (the paper's); default the domain's MDP's
+            (False on the paper's, True on the control MDP: the first, uniform tree covers
+            the whole world, so V stays defined everywhere). The loop is unchanged: each
+            iteration still grows a new tree from g ~ V.
         terminal_nearest: "live" (default) or "skip" (the paper's code); see ``construct_rrst``.
         batch: extensions per ConstructRRST round (1 = exactly Algorithm 2), or "auto" (a
             round of len(tree) // 32; see ``construct_rrst``).
@@ -272,6 +287,7 @@ class RRTPI:
         fpe_patience: int | None = 20,
         mask_terminal: bool = True,
         warm_start: bool = True,
+        accumulate: bool | None = None,
         terminal_nearest: str = "live",
         batch: int | str = 1,
         best: str = "value",
@@ -319,6 +335,10 @@ class RRTPI:
         self.fpe_patience = None if fpe_patience is None else int(fpe_patience)
         self.mask_terminal = bool(mask_terminal)
         self.warm_start = bool(warm_start)
+        accumulate = mdp.accumulate if accumulate is None else accumulate
+        if not isinstance(accumulate, (bool, np.bool_)):
+            raise ConfigurationError(f"accumulate must be True or False, got {accumulate!r}")
+        self.accumulate = bool(accumulate)
         self.terminal_nearest = terminal_nearest
         self.batch = batch
         self.best = best
@@ -343,6 +363,7 @@ class RRTPI:
             "fpe_patience": self.fpe_patience,
             "mask_terminal": self.mask_terminal,
             "warm_start": self.warm_start,
+            "accumulate": self.accumulate,
             "terminal_nearest": self.terminal_nearest,
             "batch": self.batch,
             "best": self.best,
@@ -356,11 +377,12 @@ class RRTPI:
         """The independent seed streams of one iteration: g's particles, the tree, FPE."""
         return np.random.SeedSequence(self.seed, spawn_key=(iteration,)).spawn(3)
 
-    def _evaluate(self, tree: Tree, iteration: int, previous: ValueFunction | None) -> Any:
-        """Fitted Policy Evaluation of one iteration's tree (deterministic given its inputs)."""
+    def _evaluate(self, trees: Sequence[Tree], iteration: int, previous: ValueFunction | None) -> Any:
+        """Fitted Policy Evaluation after one iteration, on its tree's D (with ``accumulate``,
+        on the D of ``trees``, every tree so far); deterministic given its inputs."""
         fpe_seq = self._streams(iteration)[2]
         return fitted_policy_evaluation(
-            tree.experience(),
+            accumulated_experience(trees if self.accumulate else trees[-1:]),
             gamma=self.gamma,
             regressor=self.regressor,
             tolerance=self.tolerance,
@@ -396,7 +418,7 @@ class RRTPI:
         result = Result(domain=self.domain, rule=self.best, config={**self.config(), "iterations": iterations})
         value: ValueFunction | None = None
         for it, tree in enumerate(trees, start=1):
-            value = self._evaluate(tree, it, value).value
+            value = self._evaluate(trees[:it], it, value).value
             result.trees.append(tree)
             result.values.append(value)
         result.history.extend(history)
@@ -462,7 +484,7 @@ class RRTPI:
                 rewire_factor=self.rewire_factor,
             )
             fpe_started = time.perf_counter()
-            fpe = self._evaluate(tree, it, value)
+            fpe = self._evaluate([*result.trees, tree], it, value)
             value = fpe.value
             if callback is not None:
                 callback(Progress(it, iterations, "fpe", fpe.iterations, self.max_fpe_iterations))

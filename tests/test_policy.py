@@ -10,7 +10,9 @@ from conftest import small_world
 
 from rrtpi_mj import RRTPI
 from rrtpi_mj.domains import Box, PuddleWorld, Terminal
+from rrtpi_mj.envelope import EnvelopeRegressor
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.mdp import CONTROL, PAPER
 from rrtpi_mj.policy import GreedyPolicy
 
 
@@ -103,3 +105,145 @@ def test_bad_policy_options():
     ]:
         with pytest.raises(ConfigurationError, match=message):
             GreedyPolicy(w, Cone((0, 0)), **kwargs)
+
+
+# -- the control MDP -------------------------------------------------------------------------
+
+
+def returns(first_step: np.ndarray, gamma: float, step: float, terminal_reward: float) -> np.ndarray:
+    """The discounted return of a path whose step T (1-based) enters a terminal region."""
+    t = np.asarray(first_step, dtype=float)
+    return step * (1 - gamma ** (t - 1)) / (1 - gamma) + gamma ** (t - 1) * terminal_reward
+
+
+@pytest.mark.parametrize("gamma", [None, 0.9, 0.99, 0.999])
+def test_control_mdp_never_rewards_a_hazard_over_the_goal(gamma):
+    g, step, goal, hazard = CONTROL.rewards(gamma=gamma)
+    wander = step / (1 - g)  # the return of never terminating
+    # R(T) - wander = gamma^(T-1) (terminal reward - wander): every hazard return lies below
+    # the return of wandering forever and every goal return above it, at every length T.
+    assert hazard < wander < goal
+    # The same, numerically, for every length at which the returns still differ in floating
+    # point (gamma^T > 1e-12): the best hazard return is below the worst goal return.
+    lengths = np.arange(1, int(np.log(1e-12) / np.log(g)) + 1)
+    best_hazard = returns(lengths, g, step, hazard).max()
+    assert best_hazard < returns(lengths, g, step, goal).min()
+    assert best_hazard < wander
+
+
+def test_the_papers_mdp_prefers_a_puddle_to_a_long_way_at_gamma_099():
+    g, step, goal, hazard = PAPER.rewards(gamma=0.99)
+    assert returns(1, g, step, hazard) > returns(500, g, step, goal)  # -30 against -98.7
+    # and at its own gamma 0.9 the goal 114 steps away is worth 1e-5 of a step's reward
+    g, step, goal, _ = PAPER.rewards()
+    assert returns(114, g, step, goal) - returns(115, g, step, goal) < 1e-3
+
+
+def test_mdp_option_of_the_domains():
+    paper, control = PuddleWorld.preset("paper"), PuddleWorld.preset("paper", mdp="control")
+    assert (paper.gamma, paper.step_reward, paper.goal_reward, paper.puddle_reward) == (0.9, -1, 100, -30)
+    assert paper.mdp.name == "paper" and control.mdp.name == "control"
+    assert control.gamma == CONTROL.gamma
+    assert control.puddle_reward < control.step_reward / (1 - control.gamma)
+    # The hazard follows the discount given; explicit rewards win.
+    other = PuddleWorld.preset("classic", mdp="control", gamma=0.99, goal_reward=10.0)
+    assert other.puddle_reward == pytest.approx(-200.0) and other.goal_reward == 10.0
+    own = PuddleWorld.preset(
+        "paper", mdp="control", start=(5, 5), puddles=[Box((20, 20), (40, 40))], goal=Box((80, 0), (100, 20))
+    )
+    assert np.allclose(own.start, (5, 5)) and own.mdp.name == "control"
+    again = PuddleWorld.from_config(own.config())
+    assert again.mdp.name == "control" and again.puddle_reward == own.puddle_reward
+    assert own.config()["mdp"] == "control"
+    with pytest.raises(ConfigurationError, match="unknown mdp"):
+        PuddleWorld.preset("paper", mdp="optimal")
+    assert RRTPI(own, samples=10).max_fpe_iterations == CONTROL.max_fpe_iterations
+    assert isinstance(RRTPI(own, samples=10).regressor, EnvelopeRegressor)
+    assert RRTPI(paper, samples=10).regressor is None  # the paper's regression tree
+
+
+def corridor(controller="kinematic"):
+    """An empty 24 x 6 corridor, the goal its last two units: V* along it is a geometric series."""
+    return PuddleWorld(
+        start=(1.0, 3.0),
+        goal=Box((22.0, 0.0), (24.0, 6.0)),
+        bounds=((0.0, 0.0), (24.0, 6.0)),
+        controller=controller,
+        mdp="control",
+    )
+
+
+def test_learned_value_rises_along_a_corridor_as_the_analytic_one():
+    w = corridor()
+    x = np.arange(2.0, 21.0, 2.0)
+    states = np.column_stack([x, np.full_like(x, 3.0)])
+    steps = np.ceil(22.0 - x)  # the kinematic step of 1 enters the goal on step ceil(distance)
+    exact = returns(steps, w.gamma, w.step_reward, w.goal_reward)
+    for seed in range(3):
+        result = RRTPI(w, samples=400, particles=2000, seed=seed).run(iterations=2)
+        v = result.value(states)
+        assert np.all(np.diff(v) > 0), (seed, v)
+        # The tree's paths are no straighter than the line: V is at most a little above V*
+        # (the envelope borrows from neighbours) and within a few steps' worth below it.
+        assert np.all(v <= exact + 2.0), (seed, v - exact)
+        assert np.all(v >= exact - 0.25 * (exact - exact.min() + 10)), (seed, v - exact)
+
+
+def hazard_crossings(world, rollout):
+    """Substep points of the rollout's motions (replayed) that lie in a hazard, densely on every chord."""
+    bad = 0
+    for i, target in enumerate(rollout.targets):
+        motion = world.controller.move(rollout.path[i][None], target[None], np.random.default_rng(0))[0]
+        t = np.linspace(0.0, 1.0, 40)[:, None, None]
+        points = (motion[None, :-1] + t * (motion[None, 1:] - motion[None, :-1])).reshape(-1, 2)
+        end = rollout.path[i + 1]
+        # The last motion stops where it enters the goal: only the part up to there is travelled.
+        for puddle in world.puddles:  # boxes: inside is strictly between the corners
+            assert isinstance(puddle, Box)
+            lo, hi = np.asarray(puddle.lo, dtype=float), np.asarray(puddle.hi, dtype=float)
+            bad += int(np.all((points > lo) & (points < hi), axis=1).sum())
+        assert np.allclose(end, motion[-1]) or world.classify(end[None])[0] != 0
+    return bad
+
+
+@pytest.mark.parametrize("controller", ["kinematic", "pd"])
+def test_control_rollouts_reach_the_goal_and_never_touch_a_puddle(controller):
+    w = small_world(controller, mdp="control")
+    reached = 0
+    for seed in range(4):
+        result = RRTPI(w, samples=300, particles=2000, seed=seed).run(iterations=2)
+        rollout = result.rollout(seed=seed)
+        reached += rollout.reached_goal
+        assert rollout.terminal != Terminal.HAZARD
+        assert hazard_crossings(w, rollout) == 0
+        assert len(rollout.targets) == rollout.steps
+    assert reached >= 3, f"{reached} of 4 rollouts reached the goal"
+
+
+def test_tree_nodes_are_candidates_only_when_given():
+    w = world()
+    nodes = np.array([[12.0, 10.0], [10.0, 10.0005], [40.0, 40.0]])
+    policy = GreedyPolicy(w, Cone((95, 95)), nodes=nodes, node_candidates=2)
+    targets = policy.targets(np.array([10.0, 10.0]), np.random.default_rng(0))
+    assert len(targets) == 16 + 2
+    # the node within min_move of the state is no candidate; the two others are
+    np.testing.assert_allclose(targets[16:], [[12.0, 10.0], [40.0, 40.0]])
+    assert len(GreedyPolicy(w, Cone((95, 95))).targets(np.array([10.0, 10.0]), np.random.default_rng(0))) == 16
+    with pytest.raises(ConfigurationError, match="nodes"):
+        GreedyPolicy(w, Cone((0, 0)), nodes=np.zeros((3, 3)))
+
+
+def test_envelope_regressor_is_the_brute_force_envelope():
+    rng = np.random.default_rng(0)
+    X, y = rng.uniform(0, 10, (200, 2)), rng.normal(size=200)
+    queries = rng.uniform(0, 10, (50, 2))
+    reg = EnvelopeRegressor(n_neighbors=5, penalty=0.7).fit(X, y)
+    dist = np.linalg.norm(queries[:, None] - X[None], axis=2)
+    near = np.argsort(dist, axis=1)[:, :5]
+    rows = np.arange(50)[:, None]
+    np.testing.assert_allclose(reg.predict(queries), np.max(y[near] - 0.7 * dist[rows, near], axis=1))
+    np.testing.assert_allclose(reg.predict(queries), reg.predict(queries))  # the remembered search agrees
+    # A wrapped coordinate: a point just past the seam is next to one just before it.
+    wrapped = EnvelopeRegressor(n_neighbors=1, penalty=0.0, period=[2 * np.pi, np.inf])
+    wrapped.fit(np.array([[-3.1, 0.0], [0.0, 0.0]]), np.array([5.0, -5.0]))
+    assert wrapped.predict(np.array([[3.1, 0.0]]))[0] == 5.0

@@ -24,7 +24,7 @@ import numpy as np
 
 from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry, padded_bounds
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.mdp import PAPER, MDP, get_mdp
+from rrtpi_mj.mdp import MDP, PAPER, get_mdp
 from rrtpi_mj.regions import Region, region_from_dict
 from rrtpi_mj.validation import finite_float, positive_int
 
