@@ -183,10 +183,14 @@ def test_learned_value_rises_along_a_corridor_as_the_analytic_one():
         result = RRTPI(w, samples=400, particles=2000, seed=seed).run(iterations=2)
         v = result.value(states)
         assert np.all(np.diff(v) > 0), (seed, v)
-        # The tree's paths are no straighter than the line: V is at most a little above V*
-        # (the envelope borrows from neighbours) and within a few steps' worth below it.
-        assert np.all(v <= exact + 2.0), (seed, v - exact)
-        assert np.all(v >= exact - 0.25 * (exact - exact.min() + 10)), (seed, v - exact)
+        # V as a number of steps to the goal: V = W + gamma^(T-1) (goal - W), W the worst return.
+        wander = w.step_reward / (1 - w.gamma)
+        implied = 1 + np.log((v - wander) / (w.goal_reward - wander)) / np.log(w.gamma)
+        # The tree's paths are no straighter than the line: at most a quarter (and 3 steps)
+        # longer, and no shorter than it by more than a step (the envelope borrows from
+        # neighbours).
+        assert np.all(implied >= steps - 1), (seed, implied - steps)
+        assert np.all(implied <= 1.25 * steps + 3), (seed, implied - steps)
 
 
 def hazard_crossings(world, rollout):
