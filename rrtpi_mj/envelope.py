@@ -105,7 +105,7 @@ class EnvelopeRegressor(RegressorMixin, BaseEstimator):  # type: ignore[misc]
 
     def _neighbours(self, points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(n, k) distances and indices of the k training points nearest each query point."""
-        from pykdtree.kdtree import KDTree
+        from scipy.spatial import cKDTree
 
         key = _digest(np.array([k]), points) + self._key
         found = _SEARCHES.get(key)
@@ -113,8 +113,10 @@ class EnvelopeRegressor(RegressorMixin, BaseEstimator):  # type: ignore[misc]
             _SEARCHES.move_to_end(key)
             return found
         if self.index_ is None:
-            self.index_ = KDTree(self.points_)
-        dist, idx = self.index_.query(points, k=k)
+            self.index_ = cKDTree(self.points_)
+        # One thread: the policy asks for a few dozen points at a time, where a thread pool's
+        # start-up costs more than the search (pykdtree's OpenMP: 15 ms against 0.4 ms here).
+        dist, idx = self.index_.query(points, k=k, workers=1)
         found = (dist.reshape(len(points), k), idx.reshape(len(points), k).astype(np.int64))
         for a in found:
             a.setflags(write=False)

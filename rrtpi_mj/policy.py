@@ -154,30 +154,37 @@ class GreedyPolicy:
 
     def step(self, state: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float, int] | None:
         """One greedy transition from ``state``: (next state, reward, Terminal code), or None if stuck."""
-        outcome = self._step(state, rng)
-        return None if outcome is None else outcome[:3]
+        nxt, rewards, codes, _, moved = self._step_many(np.asarray(state, dtype=float)[None], rng)
+        return (nxt[0], float(rewards[0]), int(codes[0])) if moved[0] else None
 
-    def _step(self, state: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float, int, np.ndarray] | None:
-        """``step``, with the chosen target last."""
-        state = np.asarray(state, dtype=float)
-        targets = self.targets(state, rng)
-        out = self.domain.extend(np.tile(state, (len(targets), 1)), targets, rng)
-        if not out.valid.any():
-            return None
+    def _step_many(
+        self, states: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One greedy transition from each of (B, d) states, all candidates in one ``extend``.
+
+        Returns:
+            next states (B, d), rewards (B,), Terminal codes (B,), the chosen targets (B, d)
+            and (B,) whether a candidate could move (where not, the row is left as it was).
+        """
+        candidates = [self.targets(state, rng) for state in states]
+        counts = np.array([len(c) for c in candidates])
+        offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        targets = np.concatenate(candidates)
+        out = self.domain.extend(np.repeat(states, counts, axis=0), targets, rng)
         v_next = self.value(out.next_states)
         if self.mask_terminal:
             v_next = np.where(out.terminal != 0, 0.0, v_next)
         score = np.where(out.valid, out.rewards + self.gamma * v_next, -np.inf)
-        best = np.flatnonzero(score >= score.max() - 1e-12)
-        k = int(best[0] if len(best) == 1 else rng.choice(best))
-        next_state = self.domain.space.normalize(out.next_states[k])
-        return next_state, float(out.rewards[k]), int(out.terminal[k]), targets[k]
+        # Exact ties are broken at random: among the candidates within 1e-12 of the row's best,
+        # the one with the largest uniform key.
+        best = np.maximum.reduceat(score, offsets)
+        keys = np.where((score >= np.repeat(best, counts) - 1e-12) & out.valid, rng.random(len(score)), -1.0)
+        chosen = np.array([o + int(np.argmax(keys[o : o + c])) for o, c in zip(offsets, counts, strict=True)])
+        moved = np.isfinite(best)
+        next_states = np.where(moved[:, None], self.domain.space.normalize(out.next_states[chosen]), states)
+        return next_states, out.rewards[chosen], np.where(moved, out.terminal[chosen], 0), targets[chosen], moved
 
-    def rollout(self, start: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Rollout:
-        """Run the policy from ``start`` (default the domain's) until terminal, stuck or the cap."""
-        rng = np.random.default_rng(0) if rng is None else rng
-        if not isinstance(rng, np.random.Generator):
-            raise ConfigurationError(f"rng must be a numpy Generator (np.random.default_rng(seed)), got {rng!r}")
+    def _check_start(self, start: Any) -> np.ndarray:
         space = self.domain.space
         try:
             state = np.asarray(self.domain.start if start is None else start, dtype=float)
@@ -185,28 +192,54 @@ class GreedyPolicy:
             raise ConfigurationError(f"start must be {space.dim} finite numbers, got {start!r}") from None
         if state.shape != (space.dim,) or not np.all(np.isfinite(state)):
             raise ConfigurationError(f"start must be {space.dim} finite numbers, got {start!r}")
-        state = space.normalize(state)
-        code = int(self.domain.classify(state[None])[0])
-        states: list[np.ndarray] = [state]
-        rewards: list[float] = []
-        chosen: list[np.ndarray] = []
-        stopped = "terminal" if code else "cap"
-        while not code and len(rewards) < self.max_steps:
-            outcome = self._step(state, rng)
-            if outcome is None:
-                stopped = "stuck"
+        return space.normalize(state)
+
+    def rollout(self, start: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Rollout:
+        """Run the policy from ``start`` (default the domain's) until terminal, stuck or the cap."""
+        return self.rollouts(self._check_start(start)[None], rng)[0]
+
+    def rollouts(self, starts: np.ndarray, rng: np.random.Generator | None = None) -> list[Rollout]:
+        """Run the policy from each of (n, d) ``starts`` in lockstep (one ``extend`` per step for
+        all that are still going), each until terminal, stuck or the cap.
+
+        The rollouts share ``rng`` (noise and tie-breaks), so rollout i is not the one that
+        ``rollout(starts[i], rng)`` gives, but the same starts and rng give the same rollouts.
+        """
+        rng = np.random.default_rng(0) if rng is None else rng
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigurationError(f"rng must be a numpy Generator (np.random.default_rng(seed)), got {rng!r}")
+        space = self.domain.space
+        states = np.array([self._check_start(s) for s in np.asarray(starts, dtype=float).reshape(-1, space.dim)])
+        n = len(states)
+        codes = np.asarray(self.domain.classify(states), dtype=int) if n else np.zeros(0, int)
+        paths: list[list[np.ndarray]] = [[s] for s in states]
+        rewards: list[list[float]] = [[] for _ in range(n)]
+        chosen: list[list[np.ndarray]] = [[] for _ in range(n)]
+        stopped = ["terminal" if c else "cap" for c in codes]
+        active = np.flatnonzero(codes == 0)
+        for _ in range(self.max_steps):
+            if not len(active):
                 break
-            state, reward, code, target = outcome
-            states.append(state)
-            rewards.append(reward)
-            chosen.append(target)
-            if code:
-                stopped = "terminal"
-        path = np.asarray(states)
-        r = np.asarray(rewards, dtype=float)
-        discounted = float(np.sum(r * self.gamma ** np.arange(len(r)))) if len(r) else 0.0
-        targets = np.asarray(chosen).reshape(len(chosen), space.dim)
-        return Rollout(path, r, code, stopped, space.path_length(path), discounted, targets)
+            nxt, r, c, t, moved = self._step_many(states[active], rng)
+            for j, i in enumerate(active):
+                if not moved[j]:
+                    stopped[i] = "stuck"
+                    continue
+                states[i], codes[i] = nxt[j], int(c[j])
+                paths[i].append(nxt[j])
+                rewards[i].append(float(r[j]))
+                chosen[i].append(t[j])
+                if codes[i]:
+                    stopped[i] = "terminal"
+            active = active[moved & (c == 0)]
+        out = []
+        for i in range(n):
+            path = np.asarray(paths[i])
+            rr = np.asarray(rewards[i], dtype=float)
+            discounted = float(np.sum(rr * self.gamma ** np.arange(len(rr)))) if len(rr) else 0.0
+            targets = np.asarray(chosen[i]).reshape(len(chosen[i]), space.dim)
+            out.append(Rollout(path, rr, int(codes[i]), stopped[i], space.path_length(path), discounted, targets))
+        return out
 
 
 def _check_nodes(nodes: Any, dim: int) -> np.ndarray:
@@ -306,7 +339,7 @@ def evaluate_policy(
     seed: int = 0,
     optimum: Callable[[np.ndarray], float | None] | None = None,
 ) -> PolicyEvaluation:
-    """Roll ``policy`` out from every start (rollout i with seed ``(seed, i)``).
+    """Roll ``policy`` out from every start, in lockstep (``GreedyPolicy.rollouts``).
 
     Args:
         policy: the policy (its domain's noise is the rollouts').
@@ -315,14 +348,15 @@ def evaluate_policy(
         optimum: the optimal path length from a start (e.g. from ``rrtpi_mj.optimal``), or None.
     """
     starts = np.asarray(starts, dtype=float).reshape(-1, policy.domain.space.dim)
-    reached, hazard, lengths, optima = [], [], [], []
-    for i, start in enumerate(starts):
-        rollout = policy.rollout(start, np.random.default_rng([seed, i]))
-        reached.append(rollout.reached_goal)
-        hazard.append(rollout.terminal == Terminal.HAZARD)
-        lengths.append(rollout.length)
+    rollouts = policy.rollouts(starts, np.random.default_rng(seed))
+    optima = []
+    for start in starts:
         best = None if optimum is None else optimum(start)
         optima.append(np.nan if best is None else float(best))
     return PolicyEvaluation(
-        starts, np.asarray(reached, bool), np.asarray(hazard, bool), np.asarray(lengths), np.asarray(optima)
+        starts,
+        np.array([r.reached_goal for r in rollouts], dtype=bool),
+        np.array([r.terminal == Terminal.HAZARD for r in rollouts], dtype=bool),
+        np.array([r.length for r in rollouts]),
+        np.asarray(optima),
     )
