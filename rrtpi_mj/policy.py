@@ -212,7 +212,7 @@ class GreedyPolicy:
         states = np.array([self._check_start(s) for s in np.asarray(starts, dtype=float).reshape(-1, space.dim)])
         n = len(states)
         codes = np.asarray(self.domain.classify(states), dtype=int) if n else np.zeros(0, int)
-        paths: list[list[np.ndarray]] = [[s] for s in states]
+        paths: list[list[np.ndarray]] = [[s.copy()] for s in states]
         rewards: list[list[float]] = [[] for _ in range(n)]
         chosen: list[list[np.ndarray]] = [[] for _ in range(n)]
         stopped = ["terminal" if c else "cap" for c in codes]
