@@ -13,7 +13,7 @@ from rrtpi_mj.domains import Box, PuddleWorld, Terminal
 from rrtpi_mj.envelope import EnvelopeRegressor
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.mdp import CONTROL, PAPER
-from rrtpi_mj.policy import GreedyPolicy
+from rrtpi_mj.policy import GreedyPolicy, evaluate_policy, random_starts
 
 
 class Cone:
@@ -178,12 +178,12 @@ def test_learned_value_rises_along_a_corridor_as_the_analytic_one():
     x = np.arange(2.0, 21.0, 2.0)
     states = np.column_stack([x, np.full_like(x, 3.0)])
     steps = np.ceil(22.0 - x)  # the kinematic step of 1 enters the goal on step ceil(distance)
-    exact = returns(steps, w.gamma, w.step_reward, w.goal_reward)
     for seed in range(3):
         result = RRTPI(w, samples=400, particles=2000, seed=seed).run(iterations=2)
         v = result.value(states)
         assert np.all(np.diff(v) > 0), (seed, v)
-        # V as a number of steps to the goal: V = W + gamma^(T-1) (goal - W), W the worst return.
+        # V* after T steps is the geometric series returns(T) = W + gamma^(T-1) (goal - W), W the
+        # worst return: read the learned V as the number of steps T it stands for.
         wander = w.step_reward / (1 - w.gamma)
         implied = 1 + np.log((v - wander) / (w.goal_reward - wander)) / np.log(w.gamma)
         # The tree's paths are no straighter than the line: at most a quarter (and 3 steps)
@@ -251,3 +251,35 @@ def test_envelope_regressor_is_the_brute_force_envelope():
     wrapped = EnvelopeRegressor(n_neighbors=1, penalty=0.0, period=[2 * np.pi, np.inf])
     wrapped.fit(np.array([[-3.1, 0.0], [0.0, 0.0]]), np.array([5.0, -5.0]))
     assert wrapped.predict(np.array([[3.1, 0.0]]))[0] == 5.0
+
+
+def test_rollouts_in_lockstep_start_where_asked_and_repeat():
+    w = small_world("kinematic", mdp="control")
+    result = RRTPI(w, samples=300, particles=2000, seed=0).run(iterations=1)
+    policy = result.policy()
+    starts = random_starts(w, 5, np.random.default_rng(0))
+    assert not w.classify(starts).any()
+    first, again = policy.rollouts(starts, np.random.default_rng(1)), policy.rollouts(starts, np.random.default_rng(1))
+    for start, rollout, same in zip(starts, first, again, strict=True):
+        np.testing.assert_allclose(rollout.path[0], start)
+        np.testing.assert_array_equal(rollout.path, same.path)
+        assert rollout.length == pytest.approx(w.space.path_length(rollout.path))
+        assert np.linalg.norm(np.diff(rollout.path, axis=0), axis=1).max() <= w.step + 1e-9
+    evaluation = evaluate_policy(policy, starts, seed=1, optimum=lambda s: 1.0)
+    assert evaluation.reach_rate == np.mean([r.reached_goal for r in first])
+    assert evaluation.to_dict()["starts"] == 5
+
+
+def test_run_command_with_the_control_mdp(tmp_path, capsys):
+    import json
+
+    from rrtpi_mj import cli
+
+    out = tmp_path / "run"
+    argv = ["run", "puddle", "--controller", "kinematic", "--mdp", "control", "--samples", "300", "--iterations", "1"]
+    assert cli.main([*argv, "--policy-starts", "3", "--no-figures", "--quiet", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["config"]["domain"]["mdp"] == "control" and metrics["config"]["accumulate"] is True
+    assert metrics["config"]["max_fpe_iterations"] == CONTROL.max_fpe_iterations
+    assert metrics["policy"]["starts"] == 3 and 0 <= metrics["policy"]["reach_rate"] <= 1
+    assert "random starts" in capsys.readouterr().out
