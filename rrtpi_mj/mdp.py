@@ -8,14 +8,20 @@ from its domain's ``mdp`` (any of them can still be passed explicitly).
 - ``"paper"``: the paper's experiment (gamma 0.9, -1 per step, +100 goal, -30 puddle), FPE
   with the paper code's regression tree (``min_samples_split=30``), stopped at a tolerance
   or a plateau of the change. It reproduces the paper; its V cannot steer a closed-loop
-  policy (``paper_mdp_slope`` and the README give the numbers).
-- ``"control"``: the same task posed so that the greedy policy on V reaches the goal: gamma
-  close to 1 so that the goal shows through from across the world, a hazard reward below the
-  worst possible return of any path (so that entering a hazard is never better than reaching
-  the goal, nor than wandering forever), FPE run long enough for the goal's value to travel
-  the whole tree, and a smoother regressor (see ``CONTROL``).
+  policy (``one_step_gain`` and the README give the numbers).
+- ``"control"``: the same task posed so that the greedy policy on V reaches the goal (measured
+  in docs/results/policy.md): gamma 0.98, so that the goal's value still shows 114 steps away
+  (one step toward the goal from the paper preset's start is worth 0.31, against 7e-5 at
+  gamma 0.9); -1 per step and +100 for the goal; a hazard reward of twice the worst return,
+  2 x -1 / (1 - gamma) = -100, so that entering a hazard after any number of steps is worse
+  than entering the goal after any number of steps, and worse than never terminating; the
+  ``EnvelopeRegressor`` (k = 8, a penalty of one step's reward per step of distance), which
+  makes FPE a max backup over the transitions near each state, so that V is the value of the
+  best way on through the trees rather than of a random branch; FPE to the tolerance 1e-3
+  (a contraction: the plateau rule never fires), at most 1000 regressions; and V evaluated on
+  the experience of every tree so far (``accumulate``).
 
-This module imports neither MuJoCo nor scikit-learn at import time.
+This module imports neither MuJoCo nor scikit-learn (only when a regressor is made).
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ from typing import Any
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.validation import finite_float
 
-__all__ = ["CONTROL", "MDP", "MDPS", "PAPER", "get_mdp", "worst_return"]
+__all__ = ["CONTROL", "MDP", "MDPS", "PAPER", "get_mdp", "one_step_gain", "worst_return"]
 
 
 def worst_return(step_reward: float, gamma: float) -> float:
@@ -140,7 +146,7 @@ def get_mdp(mdp: str) -> MDP:
     return MDPS[mdp]
 
 
-def paper_mdp_slope(steps: int, gamma: float = 0.9, step_reward: float = -1.0, goal_reward: float = 100.0) -> float:
+def one_step_gain(steps: int, gamma: float = 0.9, step_reward: float = -1.0, goal_reward: float = 100.0) -> float:
     """The return of reaching the goal in ``steps`` steps minus that of reaching it in one more.
 
     The discounted return of a path entering the goal at step T is

@@ -12,7 +12,7 @@ from rrtpi_mj import RRTPI
 from rrtpi_mj.domains import Box, PuddleWorld, Terminal
 from rrtpi_mj.envelope import EnvelopeRegressor
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.mdp import CONTROL, PAPER
+from rrtpi_mj.mdp import CONTROL, PAPER, one_step_gain
 from rrtpi_mj.policy import GreedyPolicy, evaluate_policy, random_starts
 
 
@@ -134,9 +134,10 @@ def test_control_mdp_never_rewards_a_hazard_over_the_goal(gamma):
 def test_the_papers_mdp_prefers_a_puddle_to_a_long_way_at_gamma_099():
     g, step, goal, hazard = PAPER.rewards(gamma=0.99)
     assert returns(1, g, step, hazard) > returns(500, g, step, goal)  # -30 against -98.7
-    # and at its own gamma 0.9 the goal 114 steps away is worth 1e-5 of a step's reward
+    # and at its own gamma 0.9 a step toward the goal 114 steps away gains 7e-5
     g, step, goal, _ = PAPER.rewards()
-    assert returns(114, g, step, goal) - returns(115, g, step, goal) < 1e-3
+    assert one_step_gain(114, g, step, goal) == pytest.approx(returns(114, g, step, goal) - returns(115, g, step, goal))
+    assert one_step_gain(114, g, step, goal) < 1e-4 < 0.3 < one_step_gain(114, CONTROL.gamma)
 
 
 def test_mdp_option_of_the_domains():
