@@ -233,12 +233,12 @@ class GreedyPolicy:
                     stopped[i] = "terminal"
             active = active[moved & (c == 0)]
         out = []
-        for i in range(n):
-            path = np.asarray(paths[i])
-            rr = np.asarray(rewards[i], dtype=float)
+        for row in range(n):
+            path = np.asarray(paths[row])
+            rr = np.asarray(rewards[row], dtype=float)
             discounted = float(np.sum(rr * self.gamma ** np.arange(len(rr)))) if len(rr) else 0.0
-            targets = np.asarray(chosen[i]).reshape(len(chosen[i]), space.dim)
-            out.append(Rollout(path, rr, int(codes[i]), stopped[i], space.path_length(path), discounted, targets))
+            targets = np.asarray(chosen[row]).reshape(len(chosen[row]), space.dim)
+            out.append(Rollout(path, rr, int(codes[row]), stopped[row], space.path_length(path), discounted, targets))
         return out
 
 
