@@ -11,6 +11,8 @@ rollout from its start only, against its certified joint-space optimum. Writes a
     python scripts/policy_eval.py                                   # 15 seeds, the targets' settings
     python scripts/policy_eval.py --seeds 3 --starts 20 --noise 0   # a quick look
     python scripts/policy_eval.py --out docs/results/policy.md --json docs/results/policy.json
+    python scripts/policy_eval.py --seeds 5-14 --json part2.json      # more seeds, later
+    python scripts/policy_eval.py --from-json policy.json,part2.json  # one table of both
 
 Targets (issue 13): from the start >= 95 % of seeds, from random starts >= 90 % with a mean
 length <= 1.2 x the optimum, with and without noise 0.1; reacher >= 90 % from the start.
@@ -114,7 +116,7 @@ def table(rows: list[tuple[str, float, dict[str, Any]]], args: argparse.Namespac
         "",
         f"`{command}`",
         "",
-        f"{args.controller} controller, {args.iterations} x {args.samples} samples, seeds 0-{args.seeds - 1}, "
+        f"{args.controller} controller, {args.iterations} x {args.samples} samples, seeds {args.seeds}, "
         f"{args.starts} random starts per seed (outside every region, drawn from the seed). Ratios are "
         "rollout length / the exact optimum from the same start, over the rollouts that reached the goal. "
         "With noise, the tree and the rollouts are noisy.",
@@ -136,7 +138,7 @@ def table(rows: list[tuple[str, float, dict[str, Any]]], args: argparse.Namespac
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=15, help="seeds 0..N-1 (default 15)")
+    parser.add_argument("--seeds", default="15", help="N: seeds 0..N-1 (default 15), or A-B: seeds A..B")
     parser.add_argument("--presets", default="paper,classic", help="puddle presets (default paper,classic)")
     parser.add_argument("--controller", default="pd", choices=("pd", "kinematic"))
     parser.add_argument("--mdp", default="control", choices=("control", "paper"))
@@ -150,15 +152,36 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, default=Path("docs/results/policy.md"))
     parser.add_argument("--json", type=Path, default=None, help="also write every run's figures here")
+    parser.add_argument(
+        "--from-json", default=None, help="comma-separated --json files: make the table of their runs, run nothing"
+    )
     args = parser.parse_args(argv)
+    first, _, last = args.seeds.partition("-")
+    seeds = list(range(int(first), int(last) + 1)) if last else list(range(int(first)))
+    args.seeds = f"{seeds[0]}-{seeds[-1]}" if seeds else "none"
     command = shlex.join(["python", "scripts/policy_eval.py", *(sys.argv[1:] if argv is None else argv)])
     levels = [float(x) for x in args.noise.split(",") if x.strip()]
     rows: list[tuple[str, float, dict[str, Any]]] = []
     everything: list[dict[str, Any]] = []
+    if args.from_json:
+        commands = []
+        for name in args.from_json.split(","):
+            saved = json.loads(Path(name).read_text())
+            commands.append(saved["command"])
+            everything.extend(saved["runs"])
+        groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
+        for run in everything:
+            groups.setdefault((run["preset"], run["noise"]), []).append(run)
+        rows = [(k[0].replace("reacher-easy", "reacher easy"), k[1], summarise(v)) for k, v in groups.items()]
+        args.seeds = ", ".join(sorted({str(r["seed"]) for r in everything}, key=int))
+        text = table(rows, args, "`, `".join(commands))
+        args.out.write_text(text)
+        print(text)
+        return 0
     for preset in [p.strip() for p in args.presets.split(",") if p.strip()]:
         for noise in levels:
             runs = []
-            for seed in range(args.seeds):
+            for seed in seeds:
                 run = puddle_run(preset, args.controller, noise, seed, args)
                 runs.append(run)
                 print(json.dumps({k: v for k, v in run.items() if k != "random_ratios"}), flush=True)
@@ -167,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
             print(rows[-1], flush=True)
     if args.reacher:
         runs = []
-        for seed in range(args.seeds):
+        for seed in seeds:
             runs.append(reacher_run(args.controller, seed, args))
             print(json.dumps(runs[-1]), flush=True)
         rows.append(("reacher easy", 0.0, summarise(runs)))
