@@ -284,3 +284,17 @@ def test_run_command_with_the_control_mdp(tmp_path, capsys):
     assert metrics["config"]["max_fpe_iterations"] == CONTROL.max_fpe_iterations
     assert metrics["policy"]["starts"] == 3 and 0 <= metrics["policy"]["reach_rate"] <= 1
     assert "random starts" in capsys.readouterr().out
+
+
+def test_control_runs_repeat_and_restore_bit_for_bit():
+    w = small_world("kinematic", mdp="control")
+    rrtpi = RRTPI(w, samples=200, particles=2000, seed=4)
+    result = rrtpi.run(iterations=3)
+    again = RRTPI(w, samples=200, particles=2000, seed=4).run(iterations=3)
+    restored = rrtpi.restore(result.trees, result.history, result.stats, 3)
+    nodes = np.concatenate([t.states for t in result.trees])
+    for other in (again, restored):
+        for mine, theirs in zip(result.values, other.values, strict=True):
+            np.testing.assert_array_equal(mine(nodes), theirs(nodes))
+    # V of the last iteration is fitted on every tree's tuples: its envelope holds them all.
+    assert len(result.values[-1].estimator.targets_) == sum(len(t) - 1 for t in result.trees)
