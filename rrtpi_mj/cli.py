@@ -133,8 +133,8 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
     group.add_argument(
         "--max-fpe-iterations",
         type=_positive_int,
-        default=500,
-        help="FPE's cap on regressions per iteration (default 500)",
+        default=None,
+        help="FPE's cap on regressions per iteration (default the MDP's: 500 paper, 1000 control)",
     )
     out = parser.add_argument_group("output")
     out.add_argument(
@@ -200,6 +200,21 @@ def _add_robot_parser(robots: Any, name: str) -> None:
         metavar="FILE",
         help="a JSON or TOML file with any of start, bounds, goal and hazards (regions as in metrics.json's "
         "config), replacing the preset's; see examples/",
+    )
+    world.add_argument(
+        "--mdp",
+        choices=("paper", "control"),
+        default="paper",
+        help="the reward model: paper (gamma 0.9, -1 per step, +100 goal, -30 hazard; the default) or control "
+        "(gamma 0.98, hazard below every path's return, envelope regressor: a V the closed-loop policy follows; "
+        "see rrtpi_mj.mdp)",
+    )
+    world.add_argument(
+        "--policy-starts",
+        type=_non_negative_int,
+        default=None,
+        help="also roll the policy out from this many random starts and record its reach rate and length ratio "
+        "in metrics.json (default 20 with --mdp control, else 0)",
     )
     _add_algorithm_options(parser, cls.DEFAULT_BEST)
 
@@ -614,6 +629,8 @@ def _world(args: argparse.Namespace, layout: dict[str, Any] | None) -> Any:
             overrides[option] = getattr(args, option)
     if args.noise_std:
         overrides["noise_std"] = args.noise_std
+    if getattr(args, "mdp", "paper") != "paper":
+        overrides["mdp"] = args.mdp
     world = cls.preset(args.preset, **overrides)  # the options' own errors, before the layout's
     if layout is None:
         return world
@@ -628,7 +645,13 @@ def _sig(x: float) -> str:
 
 
 def _report(
-    args: argparse.Namespace, world: Any, result: Any, rollout: Any, optimum: float | None, wall: float
+    args: argparse.Namespace,
+    world: Any,
+    result: Any,
+    rollout: Any,
+    optimum: float | None,
+    wall: float,
+    policy: dict[str, Any] | None = None,
 ) -> None:
     """What a person reads after a run: the iterations, the best path and the policy, with units."""
     unit = getattr(world, "state_unit", "")
@@ -669,6 +692,12 @@ def _report(
         f"closed-loop policy on V: length {length(rollout.length)}, "
         f"{'reaches' if rollout.reached_goal else 'does not reach'} the goal ({rollout.stopped}, {rollout.steps} steps)"
     )
+    if policy is not None:
+        mean = policy["mean_ratio_to_optimum"]
+        print(
+            f"closed-loop policy from {policy['starts']} random starts: reaches the goal from "
+            f"{100 * policy['reach_rate']:.0f}%" + (f", {mean:.3f} x the optimum from each start" if mean else "")
+        )
 
 
 def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib.ExitStack) -> int:
@@ -782,6 +811,11 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     optimum = optimal_length(world)
     if saved is not None:
         extra["resumed_after_iteration"] = len(saved.trees)
+    policy_starts = getattr(args, "policy_starts", None)
+    if policy_starts is None:
+        policy_starts = 20 if getattr(args, "mdp", "paper") == "control" else 0
+    if policy_starts:
+        extra["policy"] = _policy_from_random_starts(result, world, policy_starts, args.seed)
     write_run(
         result,
         out,
@@ -793,12 +827,30 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         keep=(CHECKPOINT,),
     )
     shutil.rmtree(replaced, ignore_errors=True)  # the earlier run (--force) is now replaced
-    _report(args, world, result, rollout, optimum, wall)
+    _report(args, world, result, rollout, optimum, wall, extra.get("policy"))
     others = unrecorded(out)
     print(f"wrote {out}/" + (f" (left alone there, not written by rrtpi-mj: {', '.join(others)})" if others else ""))
     if args.video:
         return _render(out, None, 30, "640x480", None, args.quiet)
     return 0
+
+
+def _policy_from_random_starts(result: Any, world: Any, n: int, seed: int) -> dict[str, Any]:
+    """The policy's reach rate and length ratio (to the optimum from each start) from n random starts."""
+    import numpy as np
+
+    from rrtpi_mj.errors import ConfigurationError
+    from rrtpi_mj.optimal import optimal_path
+    from rrtpi_mj.policy import evaluate_policy, random_starts
+
+    def optimum(start: Any) -> float | None:
+        try:
+            return optimal_path(world.with_options(start=tuple(start.tolist()))).length
+        except ConfigurationError:
+            return None
+
+    starts = random_starts(world, n, np.random.default_rng([seed, 13]))
+    return {"seed": seed, **evaluate_policy(result.policy(), starts, seed=seed, optimum=optimum).to_dict()}
 
 
 def _chosen_parser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:

@@ -2,15 +2,19 @@
 
 From a state s the policy tries K candidate extensions with ``domain.extend`` (the same local
 controller, and so the same physics, that grew the trees): toward K targets evenly spaced on
-a circle (a sphere, for d > 2) of radius ``radius`` around s. It takes the extension with the
-highest r + gamma V(s') (V(s') = 0 at a terminal s', as FPE's targets), breaking exact ties at
-random, and repeats from s' until a terminal state or ``max_steps``. This is the policy a user
-deploys; the tree path (``Result.best_path``) is the paper's metric.
+a circle (a sphere, for d > 2) of radius ``radius`` around s, and, when it is given the
+tree's nodes, toward the ``node_candidates`` nodes nearest s (the controller moves at most one
+step toward each). It takes the extension with the highest r + gamma V(s') (V(s') = 0 at a
+terminal s', as FPE's targets), breaking exact ties at random, and repeats from s' until a
+terminal state or ``max_steps``. The nodes only add candidate motions: the choice among them
+is always made by V, never by the tree's paths. This is the policy a user deploys; the tree
+path (``Result.best_path``) is the paper's metric.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +25,7 @@ from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction
 from rrtpi_mj.validation import finite_float, positive_int
 
-__all__ = ["GreedyPolicy", "Rollout"]
+__all__ = ["GreedyPolicy", "PolicyEvaluation", "Rollout", "evaluate_policy", "random_starts"]
 
 #: the most candidate extensions one policy step may try (each is a simulated extension)
 MAX_CANDIDATES = 4096
@@ -38,6 +42,8 @@ class Rollout:
         stopped: "terminal", "cap" (max_steps) or "stuck" (no candidate could move).
         length: the path's length in the state space (wrapped coordinates the short way).
         discounted_return: sum of gamma^t r_t.
+        targets: (K - 1, d) the target each chosen extension steered toward (replaying
+            ``domain.controller.move(path[i], targets[i])`` without noise gives its motion).
     """
 
     path: np.ndarray
@@ -46,6 +52,7 @@ class Rollout:
     stopped: str
     length: float
     discounted_return: float
+    targets: np.ndarray | None = None
 
     @property
     def reached_goal(self) -> bool:
@@ -69,6 +76,8 @@ class GreedyPolicy:
         max_steps: the cap on transitions per rollout (default: 4 times the state space's
             diagonal over the radius).
         mask_terminal: V(s') = 0 at terminal s' (as in FPE's default).
+        nodes: (n, d) states to steer toward (e.g. the tree's nodes), or None.
+        node_candidates: how many of the nodes nearest the state become candidate targets.
     """
 
     def __init__(
@@ -81,6 +90,8 @@ class GreedyPolicy:
         radius: float | None = None,
         max_steps: int | None = None,
         mask_terminal: bool = True,
+        nodes: np.ndarray | None = None,
+        node_candidates: int = 8,
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
@@ -114,37 +125,66 @@ class GreedyPolicy:
             self._directions = None  # random directions each step
         self._low = np.where(space.wrap, -np.inf, space.low)
         self._high = np.where(space.wrap, np.inf, space.high)
+        self.node_candidates = positive_int(node_candidates, "node_candidates", minimum=0, maximum=MAX_CANDIDATES)
+        self.nodes = None if nodes is None else _check_nodes(nodes, d)
+
+    def nearest_nodes(self, state: np.ndarray) -> np.ndarray:
+        """(m, d) up to ``node_candidates`` given nodes nearest ``state`` that lie farther than
+        the domain's ``min_move`` from it (m = 0 without nodes)."""
+        if self.nodes is None or self.node_candidates == 0:
+            return np.empty((0, self.domain.space.dim))
+        dist = self.domain.space.distance(self.nodes, state[None])
+        far = np.flatnonzero(dist > max(self.domain.min_move, 1e-12))
+        k = min(self.node_candidates, len(far))
+        if k == 0:
+            return np.empty((0, self.domain.space.dim))
+        pick = far[np.argpartition(dist[far], k - 1)[:k]] if k < len(far) else far
+        return self.nodes[np.sort(pick)]
 
     def targets(self, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """(K, d) the candidate targets around ``state`` (kept inside non-wrapped bounds)."""
+        """(K + m, d) the candidate targets around ``state`` (kept inside non-wrapped bounds),
+        then the nearest nodes."""
         if self._directions is not None:
             directions = self._directions
         else:
             directions = rng.normal(size=(self.candidates, self.domain.space.dim))
             directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-        return np.clip(state + self.radius * directions, self._low, self._high)
+        around = np.clip(state + self.radius * directions, self._low, self._high)
+        return np.concatenate([around, self.nearest_nodes(state)])
 
     def step(self, state: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float, int] | None:
         """One greedy transition from ``state``: (next state, reward, Terminal code), or None if stuck."""
-        state = np.asarray(state, dtype=float)
-        targets = self.targets(state, rng)
-        out = self.domain.extend(np.tile(state, (len(targets), 1)), targets, rng)
-        if not out.valid.any():
-            return None
+        nxt, rewards, codes, _, moved = self._step_many(np.asarray(state, dtype=float)[None], rng)
+        return (nxt[0], float(rewards[0]), int(codes[0])) if moved[0] else None
+
+    def _step_many(
+        self, states: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One greedy transition from each of (B, d) states, all candidates in one ``extend``.
+
+        Returns:
+            next states (B, d), rewards (B,), Terminal codes (B,), the chosen targets (B, d)
+            and (B,) whether a candidate could move (where not, the row is left as it was).
+        """
+        candidates = [self.targets(state, rng) for state in states]
+        counts = np.array([len(c) for c in candidates])
+        offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        targets = np.concatenate(candidates)
+        out = self.domain.extend(np.repeat(states, counts, axis=0), targets, rng)
         v_next = self.value(out.next_states)
         if self.mask_terminal:
             v_next = np.where(out.terminal != 0, 0.0, v_next)
         score = np.where(out.valid, out.rewards + self.gamma * v_next, -np.inf)
-        best = np.flatnonzero(score >= score.max() - 1e-12)
-        k = int(best[0] if len(best) == 1 else rng.choice(best))
-        next_state = self.domain.space.normalize(out.next_states[k])
-        return next_state, float(out.rewards[k]), int(out.terminal[k])
+        # Exact ties are broken at random: among the candidates within 1e-12 of the row's best,
+        # the one with the largest uniform key.
+        best = np.maximum.reduceat(score, offsets)
+        keys = np.where((score >= np.repeat(best, counts) - 1e-12) & out.valid, rng.random(len(score)), -1.0)
+        chosen = np.array([o + int(np.argmax(keys[o : o + c])) for o, c in zip(offsets, counts, strict=True)])
+        moved = np.isfinite(best)
+        next_states = np.where(moved[:, None], self.domain.space.normalize(out.next_states[chosen]), states)
+        return next_states, out.rewards[chosen], np.where(moved, out.terminal[chosen], 0), targets[chosen], moved
 
-    def rollout(self, start: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Rollout:
-        """Run the policy from ``start`` (default the domain's) until terminal, stuck or the cap."""
-        rng = np.random.default_rng(0) if rng is None else rng
-        if not isinstance(rng, np.random.Generator):
-            raise ConfigurationError(f"rng must be a numpy Generator (np.random.default_rng(seed)), got {rng!r}")
+    def _check_start(self, start: Any) -> np.ndarray:
         space = self.domain.space
         try:
             state = np.asarray(self.domain.start if start is None else start, dtype=float)
@@ -152,25 +192,65 @@ class GreedyPolicy:
             raise ConfigurationError(f"start must be {space.dim} finite numbers, got {start!r}") from None
         if state.shape != (space.dim,) or not np.all(np.isfinite(state)):
             raise ConfigurationError(f"start must be {space.dim} finite numbers, got {start!r}")
-        state = space.normalize(state)
-        code = int(self.domain.classify(state[None])[0])
-        states: list[np.ndarray] = [state]
-        rewards: list[float] = []
-        stopped = "terminal" if code else "cap"
-        while not code and len(rewards) < self.max_steps:
-            outcome = self.step(state, rng)
-            if outcome is None:
-                stopped = "stuck"
+        return space.normalize(state)
+
+    def rollout(self, start: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Rollout:
+        """Run the policy from ``start`` (default the domain's) until terminal, stuck or the cap."""
+        return self.rollouts(self._check_start(start)[None], rng)[0]
+
+    def rollouts(self, starts: np.ndarray, rng: np.random.Generator | None = None) -> list[Rollout]:
+        """Run the policy from each of (n, d) ``starts`` in lockstep (one ``extend`` per step for
+        all that are still going), each until terminal, stuck or the cap.
+
+        The rollouts share ``rng`` (noise and tie-breaks), so rollout i is not the one that
+        ``rollout(starts[i], rng)`` gives, but the same starts and rng give the same rollouts.
+        """
+        rng = np.random.default_rng(0) if rng is None else rng
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigurationError(f"rng must be a numpy Generator (np.random.default_rng(seed)), got {rng!r}")
+        space = self.domain.space
+        states = np.array([self._check_start(s) for s in np.asarray(starts, dtype=float).reshape(-1, space.dim)])
+        n = len(states)
+        codes = np.asarray(self.domain.classify(states), dtype=int) if n else np.zeros(0, int)
+        paths: list[list[np.ndarray]] = [[s.copy()] for s in states]
+        rewards: list[list[float]] = [[] for _ in range(n)]
+        chosen: list[list[np.ndarray]] = [[] for _ in range(n)]
+        stopped = ["terminal" if c else "cap" for c in codes]
+        active = np.flatnonzero(codes == 0)
+        for _ in range(self.max_steps):
+            if not len(active):
                 break
-            state, reward, code = outcome
-            states.append(state)
-            rewards.append(reward)
-            if code:
-                stopped = "terminal"
-        path = np.asarray(states)
-        r = np.asarray(rewards, dtype=float)
-        discounted = float(np.sum(r * self.gamma ** np.arange(len(r)))) if len(r) else 0.0
-        return Rollout(path, r, code, stopped, space.path_length(path), discounted)
+            nxt, r, c, t, moved = self._step_many(states[active], rng)
+            for j, i in enumerate(active):
+                if not moved[j]:
+                    stopped[i] = "stuck"
+                    continue
+                states[i], codes[i] = nxt[j], int(c[j])
+                paths[i].append(nxt[j])
+                rewards[i].append(float(r[j]))
+                chosen[i].append(t[j])
+                if codes[i]:
+                    stopped[i] = "terminal"
+            active = active[moved & (c == 0)]
+        out = []
+        for row in range(n):
+            path = np.asarray(paths[row])
+            rr = np.asarray(rewards[row], dtype=float)
+            discounted = float(np.sum(rr * self.gamma ** np.arange(len(rr)))) if len(rr) else 0.0
+            targets = np.asarray(chosen[row]).reshape(len(chosen[row]), space.dim)
+            out.append(Rollout(path, rr, int(codes[row]), stopped[row], space.path_length(path), discounted, targets))
+        return out
+
+
+def _check_nodes(nodes: Any, dim: int) -> np.ndarray:
+    """(n, d) finite float nodes, or a ConfigurationError."""
+    try:
+        arr = np.asarray(nodes, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"nodes must be an (n, {dim}) array of states") from None
+    if arr.ndim != 2 or arr.shape[1] != dim or not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"nodes must be an (n, {dim}) array of finite states, got shape {arr.shape}")
+    return arr
 
 
 def noisy_domain(domain: Any, noise_std: float) -> Any:
@@ -186,3 +266,97 @@ def noisy_domain(domain: Any, noise_std: float) -> Any:
     if with_options is None:
         raise ConfigurationError(f"{type(domain).__name__} cannot add actuator noise; pass noise_std=0")
     return with_options(noise_std=float(noise_std))
+
+
+@dataclass(frozen=True)
+class PolicyEvaluation:
+    """The closed-loop policy measured from many starts.
+
+    Attributes:
+        starts: (n, d) the starts.
+        reached: (n,) whether each rollout reached the goal.
+        hazard: (n,) whether it ended in a hazard.
+        lengths: (n,) the rollouts' lengths.
+        optima: (n,) the optimal path's length from each start (NaN where unknown).
+    """
+
+    starts: np.ndarray
+    reached: np.ndarray
+    hazard: np.ndarray
+    lengths: np.ndarray
+    optima: np.ndarray
+
+    @property
+    def reach_rate(self) -> float:
+        return float(np.mean(self.reached)) if len(self.reached) else float("nan")
+
+    @property
+    def ratios(self) -> np.ndarray:
+        """(m,) length / optimum of the rollouts that reached the goal (and have an optimum > 0)."""
+        ok = self.reached & np.isfinite(self.optima) & (self.optima > 0)
+        return self.lengths[ok] / self.optima[ok]
+
+    @property
+    def mean_ratio(self) -> float | None:
+        """The mean of ``ratios``, None when no rollout reached the goal."""
+        ratios = self.ratios
+        return float(np.mean(ratios)) if len(ratios) else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-able summary (for metrics.json)."""
+        return {
+            "starts": len(self.reached),
+            "reach_rate": self.reach_rate,
+            "hazard_rate": float(np.mean(self.hazard)) if len(self.hazard) else float("nan"),
+            "mean_ratio_to_optimum": self.mean_ratio,
+            "max_ratio_to_optimum": float(np.max(self.ratios)) if len(self.ratios) else None,
+        }
+
+
+def random_starts(domain: Domain, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, d) states drawn uniformly from the state space outside every terminal region.
+
+    Raises:
+        ConfigurationError: if 1000 n draws found fewer than n such states.
+    """
+    n = positive_int(n, "starts", minimum=0)
+    found: list[np.ndarray] = []
+    for _ in range(1000):
+        if sum(len(f) for f in found) >= n:
+            break
+        draws = domain.space.sample_uniform(max(n, 16), rng)
+        found.append(draws[domain.classify(draws) == Terminal.NONE])
+    states = np.concatenate(found) if found else np.empty((0, domain.space.dim))
+    if len(states) < n:
+        raise ConfigurationError(f"found only {len(states)} of {n} starts outside the terminal regions")
+    return states[:n]
+
+
+def evaluate_policy(
+    policy: GreedyPolicy,
+    starts: np.ndarray,
+    *,
+    seed: int = 0,
+    optimum: Callable[[np.ndarray], float | None] | None = None,
+) -> PolicyEvaluation:
+    """Roll ``policy`` out from every start, in lockstep (``GreedyPolicy.rollouts``).
+
+    Args:
+        policy: the policy (its domain's noise is the rollouts').
+        starts: (n, d) the starts.
+        seed: the rollouts' randomness.
+        optimum: the optimal path length from a start (e.g. from ``rrtpi_mj.optimal``), or None.
+    """
+    starts = np.asarray(starts, dtype=float).reshape(-1, policy.domain.space.dim)
+    rollouts = policy.rollouts(starts, np.random.default_rng(seed))
+    optima = []
+    for start in starts:
+        best = None if optimum is None else optimum(start)
+        optima.append(np.nan if best is None else float(best))
+    return PolicyEvaluation(
+        starts,
+        np.array([r.reached_goal for r in rollouts], dtype=bool),
+        np.array([r.terminal == Terminal.HAZARD for r in rollouts], dtype=bool),
+        np.array([r.length for r in rollouts]),
+        np.asarray(optima),
+    )

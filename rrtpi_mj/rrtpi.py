@@ -11,7 +11,8 @@ import numpy as np
 
 from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
+from rrtpi_mj.fpe import Experience, ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
+from rrtpi_mj.mdp import PAPER
 from rrtpi_mj.particles import PDF_KINDS, ParticlePdf
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
 from rrtpi_mj.rewire import check_rewire_factor
@@ -190,11 +191,16 @@ class Result:
     def policy(self, iteration: int = -1, **options: Any) -> GreedyPolicy:
         """The closed-loop greedy policy on V of an iteration (default the last).
 
-        ``options`` go to ``rrtpi_mj.policy.GreedyPolicy`` (candidates, radius, max_steps, ...).
+        ``options`` go to ``rrtpi_mj.policy.GreedyPolicy`` (candidates, radius, max_steps, ...);
+        its candidates include steering toward the 8 nodes nearest the state of that
+        iteration's tree (with ``accumulate``, of every tree so far; ``nodes``,
+        ``node_candidates``).
         """
         i = self._iteration(iteration)
         options.setdefault("gamma", self.config.get("gamma", self.domain.gamma))
         options.setdefault("mask_terminal", self.config.get("mask_terminal", True))
+        trees = self.trees[: i % len(self.trees) + 1] if self.config.get("accumulate") else [self.trees[i]]
+        options.setdefault("nodes", np.concatenate([t.states for t in trees]))
         return GreedyPolicy(self.domain, self.values[i], **options)
 
     def rollout(
@@ -234,6 +240,14 @@ class Result:
         return self.path_reaches_goal()
 
 
+def accumulated_experience(trees: Sequence[Tree]) -> Experience:
+    """The experience tuples of all ``trees``, in order (one tree: its own D)."""
+    parts = [tree.experience() for tree in trees]
+    if len(parts) == 1:
+        return parts[0]
+    return Experience(*(np.concatenate([getattr(p, name) for p in parts]) for name in Experience._fields))
+
+
 class RRTPI:
     """Policy iteration with RRST samples (Algorithm 3).
 
@@ -246,15 +260,22 @@ class RRTPI:
         samples: nodes added to each tree, >= 1.
         seed: the seed of every random choice (same seed, same result, bit for bit).
         particles: M, the size of the particle set for g.
-        regressor: any scikit-learn regressor for V (default a regression tree,
-            ``min_samples_split=30``, as in the paper's code).
+        regressor: any scikit-learn regressor for V (default the domain's MDP's: on the
+            paper's MDP a regression tree, ``min_samples_split=30``, as in the paper's code;
+            on the control MDP an ``EnvelopeRegressor``; see ``rrtpi_mj.mdp``).
         gamma: the discount; default the domain's.
         tolerance: FPE stops when V changes by less than this on the samples (sup norm).
-        max_fpe_iterations: FPE's cap on regressions per iteration.
+        max_fpe_iterations: FPE's cap on regressions per iteration (default the domain's
+            MDP's: 500 on the paper's, 1000 on the control MDP).
         fpe_patience: FPE also stops after this many iterations without a new minimum of
             the change (None: never); see ``fitted_policy_evaluation``.
         mask_terminal: V(s') = 0 at terminal s' (False: the paper code's unmasked targets).
         warm_start: start each FPE from the previous iteration's V (the first from 0).
+        accumulate: evaluate V on the experience of every tree so far (D_1 + ... + D_i)
+            instead of the latest tree's alone (the paper's); default the domain's MDP's
+            (False on the paper's, True on the control MDP: the first, uniform tree covers
+            the whole world, so V stays defined everywhere). The loop is unchanged: each
+            iteration still grows a new tree from g ~ V.
         terminal_nearest: "live" (default) or "skip" (the paper's code); see ``construct_rrst``.
         batch: extensions per ConstructRRST round, or "auto" (the default: a round of
             len(tree) // 16); a speed knob only, every batch grows the tree of Algorithm 2
@@ -287,10 +308,11 @@ class RRTPI:
         regressor: Any | None = None,
         gamma: float | None = None,
         tolerance: float = 1e-3,
-        max_fpe_iterations: int = 500,
+        max_fpe_iterations: int | None = None,
         fpe_patience: int | None = 20,
         mask_terminal: bool = True,
         warm_start: bool = True,
+        accumulate: bool | None = None,
         terminal_nearest: str = "live",
         batch: int | str = "auto",
         best: str = DEFAULT_BEST,
@@ -304,6 +326,9 @@ class RRTPI:
         samples = positive_int(samples, "samples", maximum=MAX_SAMPLES)
         particles = positive_int(particles, "particles", maximum=MAX_SAMPLES)
         batch = check_batch(batch)
+        mdp = getattr(domain, "mdp", PAPER)
+        if max_fpe_iterations is None:
+            max_fpe_iterations = mdp.max_fpe_iterations
         max_fpe_iterations = positive_int(max_fpe_iterations, "max_fpe_iterations")
         seed = positive_int(seed, "seed", minimum=0)
         if fpe_patience is not None:
@@ -318,6 +343,8 @@ class RRTPI:
             raise ConfigurationError(f"terminal_nearest must be one of {TERMINAL_NEAREST}, got {terminal_nearest!r}")
         if best not in BEST_LEAF_RULES:
             raise ConfigurationError(f"best must be one of {BEST_LEAF_RULES}, got {best!r}")
+        if regressor is None and mdp.regressor != "tree":
+            regressor = mdp.make_regressor(domain)
         if regressor is not None:
             prepare_regressor(regressor)  # refuse a non-estimator now, not after the first tree
         for name, flag in (("mask_terminal", mask_terminal), ("warm_start", warm_start)):
@@ -334,6 +361,10 @@ class RRTPI:
         self.fpe_patience = None if fpe_patience is None else int(fpe_patience)
         self.mask_terminal = bool(mask_terminal)
         self.warm_start = bool(warm_start)
+        accumulate = mdp.accumulate if accumulate is None else accumulate
+        if not isinstance(accumulate, (bool, np.bool_)):
+            raise ConfigurationError(f"accumulate must be True or False, got {accumulate!r}")
+        self.accumulate = bool(accumulate)
         self.terminal_nearest = terminal_nearest
         self.batch = batch
         self.best = best
@@ -361,6 +392,7 @@ class RRTPI:
             "fpe_patience": self.fpe_patience,
             "mask_terminal": self.mask_terminal,
             "warm_start": self.warm_start,
+            "accumulate": self.accumulate,
             "terminal_nearest": self.terminal_nearest,
             "batch": self.batch,
             "best": self.best,
@@ -375,11 +407,12 @@ class RRTPI:
         """The independent seed streams of one iteration: g's particles, the tree, FPE."""
         return np.random.SeedSequence(self.seed, spawn_key=(iteration,)).spawn(3)
 
-    def _evaluate(self, tree: Tree, iteration: int, previous: ValueFunction | None) -> Any:
-        """Fitted Policy Evaluation of one iteration's tree (deterministic given its inputs)."""
+    def _evaluate(self, trees: Sequence[Tree], iteration: int, previous: ValueFunction | None) -> Any:
+        """Fitted Policy Evaluation after one iteration, on its tree's D (with ``accumulate``,
+        on the D of ``trees``, every tree so far); deterministic given its inputs."""
         fpe_seq = self._streams(iteration)[2]
         return fitted_policy_evaluation(
-            tree.experience(),
+            accumulated_experience(trees if self.accumulate else trees[-1:]),
             gamma=self.gamma,
             regressor=self.regressor,
             tolerance=self.tolerance,
@@ -415,7 +448,7 @@ class RRTPI:
         result = Result(domain=self.domain, rule=self.best, config={**self.config(), "iterations": iterations})
         value: ValueFunction | None = None
         for it, tree in enumerate(trees, start=1):
-            value = self._evaluate(tree, it, value).value
+            value = self._evaluate(trees[:it], it, value).value
             result.trees.append(tree)
             result.values.append(value)
         result.history.extend(history)
@@ -488,7 +521,7 @@ class RRTPI:
                 rewire_factor=self.rewire_factor,
             )
             fpe_started = time.perf_counter()
-            fpe = self._evaluate(tree, it, value)
+            fpe = self._evaluate([*result.trees, tree], it, value)
             value = fpe.value
             if callback is not None:
                 callback(Progress(it, iterations, "fpe", fpe.iterations, self.max_fpe_iterations))
