@@ -472,9 +472,7 @@ class _Growth:
                 others = np.where(own, d2[:, 1], d2[:, 0])
                 sus = np.flatnonzero(others <= dist * (1 + 4 * _MARGIN))
                 if len(sus):
-                    to_nodes = self._to_guesses(tq[sus], rows[sus], old_ends, prior)
-                    k = to_nodes.argmin(axis=1)
-                    d_round = to_nodes[np.arange(len(sus)), k]
+                    d_round, k = self._nearest_guess(tq[sus], rows[sus], old_ends, prior)
                     unsure[sus] |= np.abs(d_round - dist[sus]) <= _MARGIN * dist[sus]
                     closer = d_round < dist[sus]
                     which[sus] = np.where(closer, prior[k], -1)
@@ -499,9 +497,7 @@ class _Growth:
                     l_dist, l_row = l_dist0[first + dd], np.full(len(dd), -1)
                     live_prior = prior[old_codes[prior] == Terminal.NONE]
                     if len(live_prior):
-                        to_live = self._to_guesses(tq[dd], rows[dd], old_ends, live_prior)
-                        kk = to_live.argmin(axis=1)
-                        dr = to_live[np.arange(len(dd)), kk]
+                        dr, kk = self._nearest_guess(tq[dd], rows[dd], old_ends, live_prior)
                         unsure[dd] |= np.abs(dr - l_dist) <= _MARGIN * l_dist
                         l_row = np.where(dr < l_dist, live_prior[kk], -1)
                     src_row[dd] = l_row
@@ -522,7 +518,7 @@ class _Growth:
                 reach = space.distance(g.ends[first + cand], tq[cand]) + mm * (1 + 4 * _MARGIN)
                 cand = cand[others[cand] <= reach]
                 if len(cand):
-                    closest = self._to_guesses(g.ends[first + cand], rows[cand], old_ends, prior).min(axis=1)
+                    closest = self._nearest_guess(g.ends[first + cand], rows[cand], old_ends, prior)[0]
                     accepted[cand] = closest >= mm
                     unsure[cand] |= np.abs(closest - mm) <= _MARGIN * mm
             g.status[first:], g.src_row[first:], g.src_node[first:] = status, src_row, src_node
@@ -540,11 +536,23 @@ class _Growth:
         self._settle(g, u, targets[u], None if noise is None else noise[u])
         return u + 1
 
-    def _to_guesses(self, points: np.ndarray, rows: np.ndarray, ends: np.ndarray, guesses: np.ndarray) -> np.ndarray:
-        """(len(points), len(guesses)) distances from points of round samples ``rows`` to the
-        ends of accepted guesses; inf where the guess does not come before the sample."""
-        to = self.space.distance(points[:, None, :], ends[guesses][None, :, :])
-        return np.where(guesses[None, :] < rows[:, None], to, np.inf)
+    def _nearest_guess(
+        self, points: np.ndarray, rows: np.ndarray, ends: np.ndarray, guesses: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """From each point of round sample ``rows[a]``, the nearest end of an accepted guess
+        that comes before the sample: (len(points),) distances (inf: none) and positions in
+        ``guesses``. By brute force, in chunks of at most about a million pairs."""
+        dist = np.full(len(points), np.inf)
+        which = np.zeros(len(points), dtype=np.int64)
+        at = ends[guesses][None, :, :]
+        step = max(1, 2**20 // max(len(guesses), 1))
+        for lo in range(0, len(points), step):
+            part = slice(lo, lo + step)
+            to = self.space.distance(points[part][:, None, :], at)
+            to = np.where(guesses[None, :] < rows[part][:, None], to, np.inf)
+            k = to.argmin(axis=1)
+            dist[part], which[part] = to[np.arange(len(k)), k], k
+        return dist, which
 
     def _commit(self, g: _Guess, hi: int) -> None:
         """The guesses of the round's first ``hi`` samples, which are right, into the tree."""
