@@ -205,10 +205,10 @@ def test_reached_goal_means_a_goal_node():
         assert not record["tree_reached_goal"] or record["goal_nodes"] > 0
 
 
-def test_batch_is_part_of_the_job_but_not_of_old_keys():
-    exact, auto = Job("rrtpi", **TINY), Job("rrtpi", **TINY, batch="auto")
-    assert '"batch"' not in exact.key() and '"batch": "auto"' in auto.key()
-    assert Job.from_key(auto.key()) == auto and Job.from_key(exact.key()) == exact
+def test_batch_is_a_speed_knob_not_part_of_the_key():
+    exact, auto = Job("rrtpi", **TINY, batch=1), Job("rrtpi", **TINY, batch="auto")
+    assert '"batch"' not in exact.key() and exact.key() == auto.key()
+    assert Job.from_key(auto.key()) == auto and Job.from_key(exact.key()).key() == exact.key()
     with pytest.raises(ConfigurationError, match="batch"):
         Job("rrtpi", batch=0)
     record = run_job(auto)

@@ -54,7 +54,8 @@ class Job:
             iterations and nodes per tree; an FPE baseline's total transitions).
         seed: the run's seed.
         robot_options: more preset overrides (e.g. noise_std), as sorted (name, value) pairs.
-        batch: extensions per RRST round of the tree methods (1 = exactly Algorithm 2, or "auto").
+        batch: extensions per RRST round of the tree methods, or "auto": a speed knob only
+            (every batch grows Algorithm 2's tree), so it is not part of the run's key.
         pdf: how the tree methods sample g (``rrtpi_mj.particles.PDF_KINDS``); experiments
             default to "paper", the paper's unjittered particles.
     """
@@ -67,7 +68,7 @@ class Job:
     samples: int = 15000
     seed: int = 0
     robot_options: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
-    batch: int | str = 1
+    batch: int | str = "auto"
     pdf: str = "paper"
 
     def __post_init__(self) -> None:
@@ -96,8 +97,7 @@ class Job:
         """A stable identity of the run, for the results file."""
         data = asdict(self)
         data["robot_options"] = [list(pair) for pair in self.robot_options]
-        if data["batch"] == 1:
-            del data["batch"]  # the exact algorithm keeps the keys it had before batch existed
+        del data["batch"]  # a speed knob: every batch grows the same tree, so results are shared
         if data["pdf"] == "paper":
             del data["pdf"]  # and the paper's sampling those it had before pdf existed
         return json.dumps(data, sort_keys=True)

@@ -53,6 +53,11 @@ def read_results(results_file: str | Path, *, version: str | None = None) -> dic
     return records
 
 
+def _portable(job: Job) -> dict[str, Any]:
+    """``job`` as plain data for another process: its key's fields plus the batch (not in the key)."""
+    return {**json.loads(job.key()), "batch": job.batch}
+
+
 def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
@@ -66,7 +71,7 @@ def _local(jobs: Sequence[Job], workers: int) -> Iterator[dict[str, Any]]:
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
     failure: BaseException | None = None
     try:
-        pending = {pool.submit(run_job_safely, job.key()) for job in jobs}
+        pending = {pool.submit(run_job_safely, _portable(job)) for job in jobs}
         while pending and failure is None:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:  # every finished run is kept, even if another one failed
@@ -93,7 +98,7 @@ def _ray(jobs: Sequence[Job], workers: int | None, address: str | None) -> Itera
         else:
             ray.init(num_cpus=workers or _cores(), log_to_driver=False, include_dashboard=False)
     remote = ray.remote(num_cpus=1)(run_job_safely)
-    pending = [remote.remote(job.key()) for job in jobs]
+    pending = [remote.remote(_portable(job)) for job in jobs]
     try:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
