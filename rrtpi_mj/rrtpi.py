@@ -13,6 +13,7 @@ from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.particles import ParticlePdf
+from rrtpi_mj.plan import Plan, plan_tree
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
 from rrtpi_mj.rewire import check_rewire_factor
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, check_batch, construct_rrst
@@ -194,6 +195,22 @@ class Result:
         policy = self.policy(**options)
         policy.domain = noisy_domain(self.domain, noise_std)
         return policy.rollout(start, np.random.default_rng(seed))
+
+    def plan(self, rule: str | None = None, iteration: int = -1, *, seed: int = 0, **options: Any) -> Plan:
+        """The best tree path shortened by real motions of the domain's controller (a ``Plan``).
+
+        Planned from the tree path to ``best_node(rule, iteration)`` and from tree paths to
+        other goal nodes, the best kept; see ``rrtpi_mj.plan.plan_tree`` and ``plan_path``.
+
+        Args:
+            rule, iteration: which tree and node (as for ``best_path``).
+            seed: the plan's randomness (candidates and any transition noise).
+            options: for ``plan_tree`` (starts) and ``plan_path`` (tolerance, patience, ...).
+        """
+        i = self._iteration(iteration)
+        return plan_tree(
+            self.domain, self.trees[i], self.best_node(rule, i), positive_int(seed, "seed", minimum=0), **options
+        )
 
     def best_path(self, rule: str | None = None, iteration: int = -1) -> np.ndarray:
         """(K, d) the tree path from the root (the start) to the best node: the paper's trajectory."""

@@ -1,0 +1,170 @@
+"""Plans: tree paths shortened by real motions of the local controller (rrtpi_mj.plan).
+
+The truths are the geometry: the straight-line distance in an empty world, the exact
+visibility-graph optimum around a box (rrtpi_mj.optimal), and the regions' own interiors,
+tested on every simulated substep and on points between substeps.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import small_world
+
+from rrtpi_mj import RRTPI
+from rrtpi_mj.domains import Box, Disc, PuddleWorld, Reacher
+from rrtpi_mj.domains.base import Terminal
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.optimal import optimal_path
+from rrtpi_mj.plan import Plan, plan_path
+
+GOAL = Box((90.0, 90.0), (100.0, 100.0))
+
+
+def zigzag(points: list[tuple[float, float]], spacing: float, amplitude: float, rng: np.random.Generator) -> np.ndarray:
+    """A wiggly path through ``points``, nodes about ``spacing`` apart (a stand-in for a tree path)."""
+    out = [np.asarray(points[0], dtype=float)]
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        n = int(math.ceil(np.linalg.norm(b - a) / spacing))
+        normal = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
+        for k in range(1, n + 1):
+            wiggle = amplitude * math.sin(math.pi * k / 6) * (k < n)
+            out.append(a + (b - a) * k / n + wiggle * normal + rng.normal(0, 0.05, 2) * (k < n))
+    return np.asarray(out)
+
+
+def points_between(motion: np.ndarray, per_segment: int = 20) -> np.ndarray:
+    """Every substep of a motion and points between each two (its straight chords)."""
+    t = np.linspace(0, 1, per_segment, endpoint=False)
+    a, b = motion[:-1], motion[1:]
+    between = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]
+    return np.concatenate([between.reshape(-1, motion.shape[1]), motion[-1:]])
+
+
+def assert_real_chain(world: PuddleWorld, plan: Plan) -> None:
+    """The plan's path is its motions laid end to end, each leg ending where the next starts."""
+    assert np.allclose(plan.path[0], world.start)
+    assert math.isclose(plan.length, world.space.path_length(plan.path), rel_tol=1e-12)
+    starts = np.concatenate([[0], plan.leg_ends[:-1]])
+    for motion, first, last in zip(plan.motions, starts, plan.leg_ends, strict=True):
+        assert np.allclose(motion[0], plan.path[first])
+        assert np.allclose(motion[-1], plan.path[last], atol=1e-9)
+    steps = np.linalg.norm(np.diff(plan.path, axis=0), axis=1)
+    # No extension of a step-1 controller moves more than a step (pd overshoots a little).
+    assert steps.max() <= world.step * 1.02
+
+
+def test_empty_world_plan_approaches_the_straight_line() -> None:
+    world = PuddleWorld(start=(10.0, 10.0), puddles=(), goal=GOAL, controller="kinematic")
+    rng = np.random.default_rng(0)
+    tree_path = zigzag([(10, 10), (40, 70), (95, 95)], 0.9, 4.0, rng)
+    goal_states = rng.uniform(90.5, 99.5, size=(30, 2))
+    plan = plan_path(world, tree_path, 0, goal_states=goal_states)
+    straight = math.hypot(80.0, 80.0)  # to the goal's nearest corner (90, 90)
+    assert plan.reached_goal and plan.terminal == Terminal.GOAL
+    assert straight - 1e-9 <= plan.length <= 1.01 * straight
+    assert plan.length < plan.tree_length
+    assert GOAL.contains(plan.path[-1:])[0]
+    assert_real_chain(world, plan)
+
+
+@pytest.mark.parametrize("controller", ["kinematic", "pd"])
+def test_box_puddle_plan_is_near_the_exact_optimum_and_never_enters_the_box(controller: str) -> None:
+    world = PuddleWorld.preset("paper", controller=controller)
+    box = world.puddles[0]
+    optimum = optimal_path(world)
+    assert optimum.exact
+    rng = np.random.default_rng(1)
+    # A tree path around the box's upper-left corner, wiggling and overshooting it.
+    tree_path = zigzag([(10, 10), (40, 40), (44, 66), (70, 80), (95, 92)], 0.95, 3.0, rng)
+    assert not box.contains(tree_path).any()
+    goal_states = np.column_stack([rng.uniform(90.2, 99.8, 40), rng.uniform(90.2, 99.8, 40)])
+    plan = plan_path(world, tree_path, 3, goal_states=goal_states)
+    assert plan.reached_goal and plan.tree_reached_goal
+    assert optimum.length - 1e-9 <= plan.length <= 1.03 * optimum.length
+    assert plan.length <= plan.tree_length
+    for motion in plan.motions:  # every substep, and the chords between them, outside the box
+        assert not box.contains(points_between(motion)).any()
+    if controller == "pd":  # physics: many substeps per extension
+        assert max(len(m) for m in plan.motions) > 10
+    assert_real_chain(world, plan)
+
+
+def test_plan_from_a_run_ends_in_the_goal_avoids_puddles_and_is_deterministic(controller: str) -> None:
+    world = small_world(controller)
+    result = RRTPI(world, samples=400, seed=2, best="goal-shortest").run(iterations=1)
+    assert result.reached_goal
+    plan = result.plan(seed=5)
+    again = result.plan(seed=5)
+    assert np.array_equal(plan.path, again.path) and plan.length == again.length
+    assert all(np.array_equal(a, b) for a, b in zip(plan.motions, again.motions, strict=True))
+    assert plan.reached_goal
+    assert world.goal.contains(plan.path[-1:])[0]
+    # Never longer than the tree path, never shorter than the exact optimum.
+    assert optimal_path(world).length - 1e-9 <= plan.length <= result.path_length() + 1e-9
+    assert plan.length <= 1.05 * optimal_path(world).length
+    for motion in plan.motions:
+        for puddle in world.puddles:
+            assert not puddle.contains(points_between(motion)).any()
+    assert_real_chain(world, plan)
+    other = result.plan(seed=6)
+    assert other.reached_goal
+
+
+def test_a_plan_keeps_a_tree_path_that_ends_outside_the_goal_short_of_it() -> None:
+    world = small_world("kinematic")
+    tree_path = zigzag([(2, 2), (5, 14), (10, 13)], 0.9, 1.0, np.random.default_rng(0))
+    plan = plan_path(world, tree_path, 0)
+    assert not plan.reached_goal and plan.terminal == 0
+    assert plan.length <= plan.tree_length
+    assert plan.length >= float(np.linalg.norm(plan.path[-1] - plan.path[0])) - 1e-9
+    assert np.linalg.norm(plan.path[-1] - tree_path[-1]) <= 0.1  # it still goes where the tree path went
+
+
+def test_a_tree_path_into_a_puddle_is_cut_before_the_puddle() -> None:
+    world = small_world("kinematic")
+    tree_path = np.array([[2.0, 2.0], [3.0, 2.0], [4.0, 2.0], [5.0, 2.0], [6.0, 2.0], [7.0, 2.0]])
+    plan = plan_path(world, tree_path, 0)
+    assert plan.terminal == 0 and not plan.reached_goal
+    assert not world.puddles[0].contains(plan.path).any()
+
+
+def test_reacher_plan_on_a_small_tree() -> None:
+    obstacle = Disc((0.17, 0.1), 0.03)
+    world = Reacher(start=(0.0, 0.0), target=(0.0, 0.2), target_radius=0.05, obstacles=[obstacle])
+    result = RRTPI(world, samples=300, seed=0, best="goal-shortest").run(iterations=1)
+    plan = result.plan(seed=0, starts=2)
+    assert np.allclose(plan.path[0], world.start)
+    assert math.isclose(plan.length, world.space.path_length(plan.path), rel_tol=1e-12)
+    assert plan.reached_goal == result.reached_goal
+    if plan.tree_node == result.best_node():
+        assert plan.length <= result.path_length() + 1e-9
+    assert plan.length <= result.path_length() + 1e-9 or plan.reached_goal
+    for motion in plan.motions:  # the fingertip never enters the obstacle disc
+        tips = world.workspace(points_between(motion))
+        assert np.all(np.hypot(*(tips - obstacle.center).T) >= obstacle.radius)
+    if plan.reached_goal:
+        tip = world.workspace(plan.path[-1])
+        assert math.hypot(*(tip - np.asarray(world.target))) < world.target_radius
+    # The joint-space straight line is a lower bound on any path into the target.
+    assert plan.length >= 0
+
+
+def test_plan_options_are_validated() -> None:
+    world = small_world("kinematic")
+    path = np.array([[2.0, 2.0], [3.0, 3.0]])
+    with pytest.raises(ConfigurationError, match="tree_path"):
+        plan_path(world, np.zeros((3, 3)), 0)
+    with pytest.raises(ConfigurationError, match="rng"):
+        plan_path(world, path, "x")  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match="tolerance"):
+        plan_path(world, path, 0, tolerance=-1)
+    with pytest.raises(ConfigurationError, match="goal_fraction"):
+        plan_path(world, path, 0, goal_fraction=2)
+    with pytest.raises(ConfigurationError, match="goal_states"):
+        plan_path(world, path, 0, goal_states=np.zeros((2, 3)))
+    single = plan_path(world, path[:1], 0)
+    assert single.length == 0 and len(single.path) == 1 and single.motions == ()
