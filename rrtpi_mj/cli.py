@@ -143,7 +143,7 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
     )
     out.add_argument("--no-figures", action="store_true", help="skip the PNG plots")
     out.add_argument(
-        "--video", action="store_true", help="also render video.mp4: the robot replaying the best path (see render)"
+        "--video", action="store_true", help="also render video.mp4: the robot replaying the plan (see render)"
     )
     out.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -208,8 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     render = commands.add_parser(
         "render",
-        help="render a run's best path to an MP4 video (headless)",
-        description="Replay a run's best path through the robot's own local controller in MuJoCo and write "
+        help="render a run's plan (or best path) to an MP4 video (headless)",
+        description="Replay a run's plan (its simulated motions; a run without one: its best path through the "
+        "robot's own local controller) in MuJoCo and write "
         "an H.264 MP4, with the final tree drawn into the scene (edges coloured by V) and the path in red. "
         "Needs no display: with none, MuJoCo renders through EGL.",
     )
@@ -431,6 +432,8 @@ def _render(
         progress=not quiet,
         rng=np.random.default_rng(seed),
         strip=strip,
+        motions=saved.plan_motions,  # the plan's motions when the run has one, else the tree path replayed
+        substep_seconds=saved.plan_substep_seconds,
     )
     ended = {0: "ends in no terminal region", 1: "ends in the goal", 2: "ends in a hazard"}[stats.terminal]
     print(
@@ -637,6 +640,7 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         bar.close()
     wall = time.perf_counter() - started
     rollout = result.rollout(seed=args.seed)
+    plan = result.plan(seed=args.seed)
     extra = {"robot": name, "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
     optimum = optimal_length(world)
     if saved is not None:
@@ -650,6 +654,7 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         rollout=rollout,
         optimum=optimum,
         keep=(CHECKPOINT,),
+        plan=plan,
     )
     shutil.rmtree(replaced, ignore_errors=True)  # the earlier run (--force) is now replaced
 
@@ -671,6 +676,12 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     print(
         f"best tree path ({args.best}): length {result.path_length():.2f}{ratio(result.path_length())}, "
         f"{'reaches' if result.reached_goal else 'does not reach'} the goal; {wall:.1f} s"
+    )
+    print(
+        f"plan (the tree path shortened by the {args.controller} controller's own motions): length "
+        f"{plan.length:.2f}{ratio(plan.length)}, {'reaches' if plan.reached_goal else 'does not reach'} the goal; "
+        f"{plan.shortcuts_accepted + plan.goal_moves_accepted} of "
+        f"{plan.shortcuts_tried + plan.goal_moves_tried} candidates accepted, {plan.seconds:.1f} s"
     )
     print(
         f"closed-loop policy on V: length {rollout.length:.2f}{ratio(rollout.length)}, "

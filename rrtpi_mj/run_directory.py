@@ -16,6 +16,7 @@ import numpy as np
 
 from rrtpi_mj.checkpoint import CHECKPOINT, current_umask
 from rrtpi_mj.errors import OutputDirectoryError, RunDirectoryError
+from rrtpi_mj.plan import Plan
 from rrtpi_mj.rrtpi import BEST_LEAF_RULES, Result
 
 __all__ = ["SavedRun", "check_output_dir", "load_run", "run_summary", "write_run"]
@@ -147,6 +148,7 @@ def write_run(
     rollout: Any | None = None,
     optimum: float | None = _UNSET,
     keep: tuple[str, ...] = (),
+    plan: Plan | None = None,
 ) -> Path:
     """Write a run directory; nothing is left behind if writing fails.
 
@@ -163,6 +165,8 @@ def write_run(
         extra: more JSON-able fields for metrics.json (e.g. the command line).
         rollout: the closed-loop policy's Rollout, to record with the tree path.
         optimum: see ``run_summary``.
+        plan: ``result.plan()``, written as plan.csv and plan.npz (its motions, for videos),
+            with its length in metrics.json.
 
     Returns:
         ``out_dir`` as a Path.
@@ -178,6 +182,10 @@ def write_run(
     moved: list[str] = []
     try:
         metrics = {**(extra or {}), **run_summary(result, rollout=rollout, optimum=optimum)}
+        if plan is not None:
+            ratio = plan.length / metrics["optimal_length"] if metrics["optimal_length"] else None
+            metrics["plan"] = {**plan.summary(), "ratio_to_optimum": ratio}
+            _write_plan(result.domain, plan, staging)
         with open(staging / "metrics.json", "w") as fh:
             json.dump(metrics, fh, indent=2, default=_json_default)
             fh.write("\n")
@@ -215,7 +223,7 @@ def write_run(
         if figures:
             from rrtpi_mj.viz.plots import save_run_figures
 
-            save_run_figures(result, staging)
+            save_run_figures(result, staging, plan=plan)
         for name in keep:
             if (out / name).exists() and not (staging / name).exists():
                 os.replace(out / name, staging / name)
@@ -238,6 +246,36 @@ def write_run(
     return out
 
 
+def _write_plan(domain: Any, plan: Plan, directory: Path) -> None:
+    """plan.csv (every state of the plan, for the reacher with its fingertip) and plan.npz (its motions)."""
+    names = list(domain.state_names or [f"s{i}" for i in range(plan.path.shape[1])])
+    workspace_names = list(getattr(domain, "workspace_names", ()))
+    points = domain.workspace(plan.path) if workspace_names else np.zeros((len(plan.path), 0))
+    leg = np.zeros(len(plan.path), dtype=np.int64)
+    if len(plan.leg_ends):
+        leg[1:] = np.searchsorted(plan.leg_ends, np.arange(1, len(plan.path)))
+    codes = np.zeros(len(plan.path), dtype=np.int64)
+    codes[-1] = plan.terminal
+    with open(directory / "plan.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["index", "leg", *names, *workspace_names, "terminal"])
+        for i, (state, point) in enumerate(zip(plan.path, points, strict=True)):
+            writer.writerow(
+                [i, int(leg[i]), *(f"{x:.10g}" for x in state), *(f"{x:.10g}" for x in point), int(codes[i])]
+            )
+    motions = plan.motions
+    np.savez_compressed(
+        directory / "plan.npz",
+        path=plan.path,
+        leg_ends=plan.leg_ends,
+        motions=np.concatenate(motions) if motions else np.zeros((0, plan.path.shape[1])),
+        motion_sizes=np.array([len(m) for m in motions], dtype=np.int64),
+        substep_seconds=np.array(np.nan if plan.substep_seconds is None else plan.substep_seconds),
+        terminal=np.array(plan.terminal),
+        tree_path=plan.tree_path,
+    )
+
+
 @dataclass(frozen=True)
 class SavedRun:
     """A run directory read back: its metrics, its robot, and its final tree.
@@ -248,6 +286,9 @@ class SavedRun:
         domain: the robot rebuilt from the config in metrics.json.
         states, parents, rewards, terminal, values: the final tree (tree.npz) and V at its nodes.
         best_path_nodes: the node indices of the best path, first the root.
+        plan_path: (K, d) the plan's states (plan.npz), None for a run written without one.
+        plan_motions: the plan's motions, one (M_i, d) array per leg (None without a plan).
+        plan_substep_seconds: simulated seconds per substep of the motions (None: physics-free).
     """
 
     directory: Path
@@ -259,6 +300,9 @@ class SavedRun:
     terminal: np.ndarray
     values: np.ndarray
     best_path_nodes: np.ndarray
+    plan_path: np.ndarray | None = None
+    plan_motions: tuple[np.ndarray, ...] | None = None
+    plan_substep_seconds: float | None = None
 
     @property
     def best_path(self) -> np.ndarray:
@@ -296,7 +340,7 @@ def load_run(run_dir: str | Path) -> SavedRun:
     tree_file = directory / "tree.npz"
     try:
         with np.load(tree_file, allow_pickle=False) as npz:
-            arrays = {name: np.asarray(npz[name]) for name in _TREE_ARRAYS}
+            arrays: dict[str, Any] = {name: np.asarray(npz[name]) for name in _TREE_ARRAYS}
     except FileNotFoundError:
         raise RunDirectoryError(f"{tree_file} is missing") from None
     except KeyError as exc:
@@ -318,4 +362,33 @@ def load_run(run_dir: str | Path) -> SavedRun:
     )
     if not ok:
         raise RunDirectoryError(f"{tree_file} holds arrays of inconsistent shapes or indices; the file is corrupt")
-    return SavedRun(directory=directory, metrics=metrics, domain=domain, **arrays)
+    return SavedRun(directory=directory, metrics=metrics, domain=domain, **arrays, **_read_plan(directory, domain))
+
+
+def _read_plan(directory: Path, domain: Any) -> dict[str, Any]:
+    """plan.npz's path, motions and substep time for SavedRun (nothing if the run has no plan)."""
+    plan_file = directory / "plan.npz"
+    if not plan_file.is_file():
+        return {}
+    try:
+        with np.load(plan_file, allow_pickle=False) as npz:
+            path, motions, sizes = (np.asarray(npz[k]) for k in ("path", "motions", "motion_sizes"))
+            dt = float(npz["substep_seconds"])
+    except (KeyError, ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise RunDirectoryError(f"{plan_file} cannot be read ({exc}); the file is corrupt or truncated") from None
+    dim = domain.space.dim
+    ok = (
+        path.ndim == 2
+        and path.shape[1] == dim
+        and len(path) >= 1
+        and motions.ndim == 2
+        and motions.shape[1] == dim
+        and sizes.ndim == 1
+        and np.issubdtype(sizes.dtype, np.integer)
+        and np.all(sizes >= 1)
+        and int(sizes.sum()) == len(motions)
+    )
+    if not ok:
+        raise RunDirectoryError(f"{plan_file} holds arrays of inconsistent shapes; the file is corrupt")
+    pieces = tuple(np.split(motions, np.cumsum(sizes)[:-1])) if len(sizes) else ()
+    return {"plan_path": path, "plan_motions": pieces, "plan_substep_seconds": None if np.isnan(dt) else dt}

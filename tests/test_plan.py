@@ -93,25 +93,49 @@ def test_box_puddle_plan_is_near_the_exact_optimum_and_never_enters_the_box(cont
     assert_real_chain(world, plan)
 
 
-def test_plan_from_a_run_ends_in_the_goal_avoids_puddles_and_is_deterministic(controller: str) -> None:
-    world = small_world(controller)
-    result = RRTPI(world, samples=400, seed=2, best="goal-shortest").run(iterations=1)
+@pytest.fixture(scope="module", params=["kinematic", "pd"])
+def small_run(request: pytest.FixtureRequest):
+    world = small_world(request.param)
+    return RRTPI(world, samples=400, seed=2, best="goal-shortest").run(iterations=1)
+
+
+def test_plan_from_a_run_ends_in_the_goal_avoids_puddles_and_is_deterministic(small_run) -> None:
+    result, world = small_run, small_run.domain
     assert result.reached_goal
-    plan = result.plan(seed=5)
-    again = result.plan(seed=5)
+    plan = result.plan(seed=5, starts=2)
+    again = result.plan(seed=5, starts=2)
     assert np.array_equal(plan.path, again.path) and plan.length == again.length
     assert all(np.array_equal(a, b) for a, b in zip(plan.motions, again.motions, strict=True))
-    assert plan.reached_goal
+    assert plan.reached_goal and plan.starts == 2
     assert world.goal.contains(plan.path[-1:])[0]
     # Never longer than the tree path, never shorter than the exact optimum.
-    assert optimal_path(world).length - 1e-9 <= plan.length <= result.path_length() + 1e-9
-    assert plan.length <= 1.05 * optimal_path(world).length
+    optimum = optimal_path(world).length
+    assert optimum - 1e-9 <= plan.length <= result.path_length() + 1e-9
+    assert plan.length <= 1.05 * optimum
     for motion in plan.motions:
         for puddle in world.puddles:
             assert not puddle.contains(points_between(motion)).any()
     assert_real_chain(world, plan)
-    other = result.plan(seed=6)
-    assert other.reached_goal
+
+
+def test_a_run_directory_holds_the_plan_and_its_motions_replay(small_run, tmp_path) -> None:
+    from rrtpi_mj.run_directory import load_run, write_run
+    from rrtpi_mj.viz.video import replay_motions
+
+    result = small_run
+    plan = result.plan(seed=0, starts=1)
+    out = write_run(result, tmp_path / "run", figures=False, plan=plan, optimum=optimal_path(result.domain).length)
+    rows = (out / "plan.csv").read_text().splitlines()
+    assert rows[0].split(",")[:4] == ["index", "leg", "x", "y"] and len(rows) == len(plan.path) + 1
+    assert np.allclose([float(v) for v in rows[-1].split(",")[2:4]], plan.path[-1])
+    saved = load_run(out)
+    assert saved.metrics["plan"]["length"] == plan.length
+    assert saved.metrics["plan"]["reached_goal"] is True
+    assert np.array_equal(saved.plan_path, plan.path)
+    assert len(saved.plan_motions) == len(plan.motions)
+    replay = replay_motions(saved.domain, saved.plan_motions, saved.plan_substep_seconds)
+    assert replay.terminal == Terminal.GOAL
+    assert np.allclose(replay.states[-1], plan.path[-1]) and np.all(np.diff(replay.times) > 0)
 
 
 def test_a_plan_keeps_a_tree_path_that_ends_outside_the_goal_short_of_it() -> None:

@@ -161,7 +161,8 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
     Returns:
         A JSON-able record: the job's fields and key, the tree path's length and whether it
         reaches the goal (tree methods; None otherwise), the shortest goal path in the final
-        tree, the closed-loop rollout's length, goal and stop reason, and the seconds taken.
+        tree, the plan's length and goal (``result.plan()``; tree methods), the closed-loop
+        rollout's length, goal and stop reason, and the seconds taken.
     """
     if isinstance(job, str):
         job = Job.from_key(job)
@@ -200,6 +201,8 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             goal_nodes=int(np.sum(result.trees[-1].terminal == Terminal.GOAL)),
             rewired=int(sum(h.rewired for h in result.history)),
         )
+        plan = result.plan(seed=job.seed)
+        record.update(plan_length=plan.length, plan_reached_goal=plan.reached_goal, plan_seconds=plan.seconds)
     else:
         data_rng = np.random.default_rng(seq.spawn(1)[0])
         maker = random_state_experience if job.method == "random-states" else random_walk_experience
@@ -212,6 +215,9 @@ def run_job(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             tree_reached_goal=None,
             shortest_goal_path=None,
             goal_nodes=int(np.sum(domain.classify(experience.next_states) == Terminal.GOAL)),
+            plan_length=None,
+            plan_reached_goal=None,
+            plan_seconds=None,
         )
     learned = time.perf_counter()
     rollout = GreedyPolicy(domain, value).rollout(rng=np.random.default_rng(job.seed))
@@ -247,6 +253,9 @@ def run_job_safely(job: Job | dict[str, Any] | str) -> dict[str, Any]:
             tree_reached_goal=None,
             shortest_goal_path=None,
             goal_nodes=None,
+            plan_length=None,
+            plan_reached_goal=None,
+            plan_seconds=None,
             rollout_length=None,
             rollout_reached_goal=None,
             rollout_stopped=None,

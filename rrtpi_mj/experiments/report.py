@@ -24,6 +24,10 @@ COLUMNS = (
     "tree_goal_rate",
     "tree_goal_mean",
     "tree_ratio",
+    "plan_mean",
+    "plan_std",
+    "plan_goal_rate",
+    "plan_ratio",
     "rollout_mean",
     "rollout_std",
     "rollout_goal_rate",
@@ -56,6 +60,8 @@ def summarize(
         roll_mean, roll_std = _stats([r["rollout_length"] for r in group])
         tree_goal = [r["tree_reached_goal"] for r in group if r["tree_reached_goal"] is not None]
         goal_mean, _ = _stats([r["tree_path_length"] for r in group if r["tree_reached_goal"]])
+        plan_mean, plan_std = _stats([r.get("plan_length") for r in group])
+        plan_goal = [r["plan_reached_goal"] for r in group if r.get("plan_reached_goal") is not None]
         rows.append(
             {
                 "method": method,
@@ -69,6 +75,10 @@ def summarize(
                 "tree_goal_rate": float(np.mean(tree_goal)) if tree_goal else math.nan,
                 "tree_goal_mean": goal_mean,
                 "tree_ratio": tree_mean / optimum,
+                "plan_mean": plan_mean,
+                "plan_std": plan_std,
+                "plan_goal_rate": float(np.mean(plan_goal)) if plan_goal else math.nan,
+                "plan_ratio": plan_mean / optimum,
                 "rollout_mean": roll_mean,
                 "rollout_std": roll_std,
                 "rollout_goal_rate": float(np.mean([r["rollout_reached_goal"] for r in group])) if group else math.nan,
@@ -101,16 +111,23 @@ def markdown_table(
         "| method |"
         + (" options |" if with_options else "")
         + " iterations x samples | runs | tree path: mean ± std (ratio to optimum) | tree path reaches goal "
-        "| mean over those (ratio) | rollout: mean ± std (ratio) | rollout reaches goal | paper's mean "
+        "| mean over those (ratio) | plan: mean ± std (ratio) | plan reaches goal "
+        "| rollout: mean ± std (ratio) | rollout reaches goal | paper's mean "
         "| seconds per run |"
     )
-    lines = [head, "|" + "---|" * (10 + with_options)]
+    lines = [head, "|" + "---|" * (12 + with_options)]
     for r in rows:
         tree = (
             "-"
             if math.isnan(r["tree_mean"])
             else f"{_fmt(r['tree_mean'])} ± {_fmt(r['tree_std'])} ({_fmt(r['tree_ratio'], 3)})"
         )
+        plan = (
+            "-"
+            if math.isnan(r["plan_mean"])
+            else f"{_fmt(r['plan_mean'])} ± {_fmt(r['plan_std'])} ({_fmt(r['plan_ratio'], 3)})"
+        )
+        plan_goal = "-" if math.isnan(r["plan_goal_rate"]) else f"{r['plan_goal_rate']:.0%}"
         rollout = f"{_fmt(r['rollout_mean'])} ± {_fmt(r['rollout_std'])} ({_fmt(r['rollout_ratio'], 3)})"
         goal = "-" if math.isnan(r["tree_goal_rate"]) else f"{r['tree_goal_rate']:.0%}"
         goal_mean = (
@@ -122,7 +139,8 @@ def markdown_table(
         runs = f"{r['runs']}" + (f" (+{r['failed']} failed)" if r.get("failed") else "")
         lines.append(
             f"| {r['method']} |" + (f" {r.get('options') or 'none'} |" if with_options else "")
-            + f" {r['config'].replace('x', ' x ')} | {runs} | {tree} | {goal} | {goal_mean} | {rollout} "
+            + f" {r['config'].replace('x', ' x ')} | {runs} | {tree} | {goal} | {goal_mean} | {plan} | {plan_goal} "
+            f"| {rollout} "
             f"| {rollout_goal} | {_fmt(r['paper'])} | {_fmt(r['seconds_mean'], 1)} |"
         )
     lines.append("\n" + (note or f"Optimal puddle-free path: {optimum:.2f}."))

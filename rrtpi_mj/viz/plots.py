@@ -30,6 +30,10 @@ REGION_STYLE = {
 }
 
 
+#: the colour of a plan (``result.plan()``) beside the tree path's red
+PLAN_COLOR = "#111111"
+
+
 def _in_state_space(domain: Domain) -> bool:
     """Whether the domain's regions are drawn directly in its state space (no workspace map)."""
     return not getattr(domain, "workspace_names", ())
@@ -191,8 +195,10 @@ def plot_workspace(
         ax.set_ylim(base[1] - pad, base[1] + pad)
 
 
-def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110) -> list[Path]:
+def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110, plan: Any | None = None) -> list[Path]:
     """Write tree.png, value.png and best_path.png (and workspace.png for an arm) into ``out_dir``.
+
+    With ``plan`` (``result.plan()``), best_path.png and workspace.png also draw the plan.
 
     Returns:
         The paths written.
@@ -226,9 +232,13 @@ def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110) -> lis
     draw_regions(ax, domain)
     plot_tree(ax, domain, tree, color="#b8c4d6")
     plot_path(ax, domain, path, label=f"best path ({result.rule}): {length:.2f}")
-    ax.legend(loc="lower right", fontsize=8)
     reached = "reaches" if result.reached_goal else "does not reach"
-    ax.set_title(f"Best tree path, length {length:.2f}, {reached} the goal")
+    title = f"Best tree path, length {length:.2f}, {reached} the goal"
+    if plan is not None:
+        plot_path(ax, domain, plan.path, color=PLAN_COLOR, label=f"plan: {plan.length:.2f}")
+        title += f"\nplan {plan.length:.2f}, {'reaches' if plan.reached_goal else 'does not reach'} the goal"
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(title)
     written.append(out_dir / "best_path.png")
     fig.savefig(written[-1], dpi=dpi, bbox_inches="tight")
 
@@ -236,8 +246,13 @@ def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110) -> lis
         fig = Figure(figsize=(6.0, 5.8))
         ax = fig.add_subplot()
         plot_workspace(ax, domain, path, tree)
+        title = f"Workspace: best path, {reached} the target"
+        if plan is not None:
+            trace = domain.workspace(plan.path)
+            ax.plot(trace[:, 0], trace[:, 1], color=PLAN_COLOR, linewidth=2.0, zorder=5, label="plan (fingertip)")
+            title += f"; plan {'reaches' if plan.reached_goal else 'does not reach'} it"
         ax.legend(loc="lower left", fontsize=7, markerscale=3)
-        ax.set_title(f"Workspace: best path, {reached} the target")
+        ax.set_title(title)
         written.append(out_dir / "workspace.png")
         fig.savefig(written[-1], dpi=dpi, bbox_inches="tight")
     return written

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -21,13 +22,15 @@ import numpy as np
 
 from rrtpi_mj.errors import ConfigurationError, RenderingError
 
-__all__ = ["Replay", "VideoStats", "make_renderer", "parse_size", "render_video", "replay_path"]
+__all__ = ["Replay", "VideoStats", "make_renderer", "parse_size", "render_video", "replay_motions", "replay_path"]
 
 #: seconds a kinematic (physics-free) extension takes in a video
 KINEMATIC_EDGE_SECONDS = 0.1
 #: the length a video aims at when no speed is given, seconds
 TARGET_SECONDS = 15.0
 PATH_RGBA = np.array([0.85, 0.12, 0.10, 1.0], dtype=np.float32)
+#: the tree path drawn beside a replayed plan
+TREE_PATH_RGBA = np.array([0.95, 0.60, 0.10, 1.0], dtype=np.float32)
 
 
 class Replay(NamedTuple):
@@ -123,6 +126,35 @@ def replay_path(domain: Any, path: np.ndarray, rng: np.random.Generator | None =
             break
         current = space.normalize(motion[-1])
     return Replay(np.asarray(states), np.asarray(times), terminal, reached, np.asarray(ends, dtype=int))
+
+
+def replay_motions(domain: Any, motions: Sequence[np.ndarray], substep_seconds: float | None = None) -> Replay:
+    """The replay of motions already simulated, e.g. a plan's (``Plan.motions``): no new simulation.
+
+    Args:
+        domain: the robot the motions were simulated on.
+        motions: one (M_i, d) array of substeps per leg, first its start; each leg starts
+            where the previous one ended (wrapped coordinates may differ by a period).
+        substep_seconds: simulated seconds per substep (None: KINEMATIC_EDGE_SECONDS each).
+    """
+    space = domain.space
+    dt = KINEMATIC_EDGE_SECONDS if substep_seconds is None else float(substep_seconds)
+    pieces = [np.asarray(m, dtype=float) for m in motions if len(m)]
+    if not pieces:
+        raise ConfigurationError("a replay needs at least one motion")
+    states = [pieces[0][:1]]
+    ends = []
+    count = 1
+    for motion in pieces:
+        # Continue the previous leg's unwrapped coordinates: the short way across the seam.
+        shift = states[-1][-1] + space.difference(motion[0], states[-1][-1]) - motion[0]
+        states.append(motion[1:] + shift)
+        count += len(motion) - 1
+        ends.append(count - 1)
+    path = np.concatenate(states)
+    terminal = int(domain.classify(space.normalize(path[-1:]))[0])
+    times = dt * np.arange(len(path))
+    return Replay(path, times, terminal, len(pieces), np.asarray(ends, dtype=int))
 
 
 def _select_gl_backend() -> None:
@@ -221,6 +253,8 @@ def render_video(
     rng: np.random.Generator | None = None,
     strip: str | Path | None = None,
     strip_frames: int = 4,
+    motions: Sequence[np.ndarray] | None = None,
+    substep_seconds: float | None = None,
 ) -> VideoStats:
     """Render the robot replaying ``path`` to an H.264 MP4.
 
@@ -238,6 +272,9 @@ def render_video(
         progress: show a tqdm bar (on a terminal only).
         rng: noise source of the replay (default seeded 0).
         strip: also write a PNG of ``strip_frames`` frames side by side (first to last).
+        motions: replay these simulated motions instead (a plan's ``Plan.motions``, with
+            its ``substep_seconds``); ``path`` (e.g. the tree path) is then drawn as a
+            static line beside the replay's trace.
 
     Returns:
         VideoStats, with the render rate.
@@ -259,7 +296,7 @@ def render_video(
     if out_file.suffix.lower() != ".mp4":
         raise ConfigurationError(f"the video file must end in .mp4, got {out_file}")
 
-    replay = replay_path(domain, path, rng)
+    replay = replay_path(domain, path, rng) if motions is None else replay_motions(domain, motions, substep_seconds)
     duration = float(replay.times[-1])
     if speed is None:
         speed = max(1.0, duration / TARGET_SECONDS)
@@ -286,6 +323,10 @@ def render_video(
         )
         level = np.full(len(a), z)
         lines.append(_Lines(np.column_stack([a, level]), np.column_stack([b, level]), colours, 1.5))
+    if motions is not None and len(path) > 1:  # the tree path beside the replayed plan
+        ref = domain.workspace(np.asarray(path, dtype=float))
+        ref3 = np.column_stack([ref, np.full(len(ref), z + 0.5 * domain.scene_lift)])
+        lines.append(_Lines(ref3[:-1], ref3[1:], np.tile(TREE_PATH_RGBA, (len(ref3) - 1, 1)), 2.5))
     # The path drawn so far: the fingertip's (or the mass's) trace through the frames.
     trace = domain.workspace(frames)
     trace3 = np.column_stack([trace, np.full(len(trace), z + domain.scene_lift)])
