@@ -19,18 +19,29 @@ the previous one's end, so the plan is exactly what the controller does.
 The first plan executes the tree path (one leg toward each tree node). Then, round after
 round, candidates are drawn with the plan's generator:
 
-- shortcuts: a leg from one state of the plan toward a later one (pairs drawn uniformly
-  along the plan's states, or among its leg ends: reduceVertices), after which the rest of
-  the plan is executed again from where the leg arrived;
-- goal moves (with ``goal_states``, e.g. the tree's goal nodes): a leg from a state of the
-  plan toward one of the goal states nearest it, ending the plan where it enters the goal.
+- shortcuts (shortcutPath): from one state of the plan to a later one, pairs drawn
+  uniformly among the plan's states; the rest of the plan is executed again from where the
+  shortcut arrived;
+- goal moves (findBetterGoal; with ``goal_states``, e.g. the tree's goal nodes): from a
+  state of the plan toward one of the goal states nearest it, ending the plan where it
+  enters the goal.
 
-A candidate that enters a hazard, does not arrive, or does not lower the cost is rejected.
-The cost is the plan's length in the state space (``space.path_length``), and a plan that
-reaches the goal always beats one that does not. The candidates of one round are simulated
-together (one batched ``extend`` per extension), the best is executed again on its own
-from its first state to the end of the plan, and accepted only if that execution is valid
-and cheaper. The rounds stop after ``patience`` rounds without an accepted candidate.
+A candidate steers through aims about one extension apart on the straight line (in the state
+space) between its ends, so a controller that does not move straight in the state space (mink
+steers the reacher's fingertip straight, which bends its joint-space path) still follows the
+line closely; each aim is a leg of its own. A candidate that enters a hazard, does not
+arrive, or does not lower the cost is rejected. The cost is the plan's length in the state
+space (``space.path_length``), and a plan that reaches the goal always beats one that does
+not. The candidates of one round are simulated together (one batched ``extend`` per
+extension), the best few are executed again one by one from their first state to the end of
+the plan, and the first whose execution is valid and cheaper is accepted. Shortcut rounds
+come first, until ``patience`` rounds in a row accept nothing; then rounds with goal moves
+too, until ``patience`` rounds accept nothing (so that a goal move cannot replace a path
+that shortcuts would have tightened by a longer straight leg another way round).
+
+Shortcuts keep a path's way around the hazards, so ``plan_tree`` (what ``Result.plan`` calls)
+plans from several tree paths, to the best node and to goal nodes spread over the goal, and
+keeps the best plan.
 
 This module uses only the Domain protocol (``extend``, ``classify``, ``space``,
 ``min_move``); for a Robot it also records each extension's physics substeps (its

@@ -85,7 +85,7 @@ def table(records: list[dict[str, Any]], optima: dict[str, float], command: str)
     lines = [
         "# Plans against the optimum",
         "",
-        f"Command: `{command}`",
+        "Command: " + ", ".join(f"`{c.strip()}`" for c in command.split(" ; ")),
         "",
         "Tree path: `result.best_path()`; plan: `result.plan()` (rrtpi_mj/plan.py). Ratios are to the optimum "
         "(`rrtpi_mj.optimal.optimal_path`): puddle lengths in paper units, reacher lengths in radians of joint space.",
@@ -137,12 +137,29 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="docs/results/plans.md")
     parser.add_argument("--jsonl", default="runs/plans.jsonl")
+    parser.add_argument(
+        "--tables-from",
+        default=None,
+        metavar="FILES",
+        help="run nothing: make the table from these comma-separated JSON-lines files of earlier runs",
+    )
+    parser.add_argument(
+        "--commands", nargs="*", default=None, help="with --tables-from: the commands that wrote them, for the table"
+    )
     args = parser.parse_args(argv)
     given = argv if argv is not None else sys.argv[1:]
     command = "python scripts/plans.py " + " ".join(shlex.quote(a) for a in given)
 
     from rrtpi_mj.optimal import optimal_path
 
+    if args.tables_from:
+        records = [json.loads(line) for f in args.tables_from.split(",") for line in Path(f).read_text().splitlines()]
+        configs = sorted({(r["robot"], r["preset"], r["controller"]) for r in records})
+        optima = {f"{r}:{p}": optimal_path(build(r, p, c)).length for r, p, c in configs}
+        text = table(records, optima, " ; ".join(args.commands or [command]))
+        Path(args.out).write_text(text)
+        print(text)
+        return 0
     configs = [c.split(":") for c in args.configs.split(",")]
     optima = {}
     for robot, preset, controller in configs:
