@@ -151,7 +151,7 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
     )
     out.add_argument("--no-figures", action="store_true", help="skip the PNG plots")
     out.add_argument(
-        "--video", action="store_true", help="also render video.mp4: the robot replaying the best path (see render)"
+        "--video", action="store_true", help="also render video.mp4: the robot replaying the plan (see render)"
     )
     out.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -241,8 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     render = commands.add_parser(
         "render",
-        help="render a run's best path to an MP4 video (headless)",
-        description="Replay a run's best path through the robot's own local controller in MuJoCo and write "
+        help="render a run's plan (or best path) to an MP4 video (headless)",
+        description="Replay a run's plan (its simulated motions; a run without one: its best path through the "
+        "robot's own local controller) in MuJoCo and write "
         "an H.264 MP4, with the final tree drawn into the scene (edges coloured by V) and the path in red. "
         "Needs no display: with none, MuJoCo renders through EGL.",
     )
@@ -487,6 +488,8 @@ def _render(
         progress=not quiet,
         rng=np.random.default_rng(seed),
         strip=strip,
+        motions=saved.plan_motions,  # the plan's motions when the run has one, else the tree path replayed
+        substep_seconds=saved.plan_substep_seconds,
     )
     # A video (or strip) inside the run directory is the run's: listed in its manifest, so that
     # --force replaces it with the run, and a resume of the finished run leaves it alone.
@@ -652,6 +655,7 @@ def _report(
     optimum: float | None,
     wall: float,
     policy: dict[str, Any] | None = None,
+    plan: Any | None = None,
 ) -> None:
     """What a person reads after a run: the iterations, the best path and the policy, with units."""
     unit = getattr(world, "state_unit", "")
@@ -687,6 +691,13 @@ def _report(
         tip_length = float(np.linalg.norm(np.diff(tip, axis=0), axis=1).sum())
         print(
             f"  its fingertip moves {_sig(tip_length)} {getattr(world, 'workspace_unit', '')} (straight between nodes)"
+        )
+    if plan is not None:
+        print(
+            f"plan (the tree path shortened by the {args.controller} controller's own motions): length "
+            f"{length(plan.length)}, {'reaches' if plan.reached_goal else 'does not reach'} the goal; "
+            f"{plan.shortcuts_accepted + plan.goal_moves_accepted} of "
+            f"{plan.shortcuts_tried + plan.goal_moves_tried} candidates accepted, {plan.seconds:.1f} s"
         )
     print(
         f"closed-loop policy on V: length {length(rollout.length)}, "
@@ -805,6 +816,7 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         bar.close()
     wall = time.perf_counter() - started
     rollout = result.rollout(seed=args.seed)
+    plan = result.plan(seed=args.seed)
     extra = {"robot": name, "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
     if args.layout is not None:
         extra["layout"] = str(args.layout)
@@ -825,9 +837,10 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         rollout=rollout,
         optimum=optimum,
         keep=(CHECKPOINT,),
+        plan=plan,
     )
     shutil.rmtree(replaced, ignore_errors=True)  # the earlier run (--force) is now replaced
-    _report(args, world, result, rollout, optimum, wall, extra.get("policy"))
+    _report(args, world, result, rollout, optimum, wall, extra.get("policy"), plan)
     others = unrecorded(out)
     print(f"wrote {out}/" + (f" (left alone there, not written by rrtpi-mj: {', '.join(others)})" if others else ""))
     if args.video:
