@@ -35,6 +35,7 @@ import numpy as np
 from sklearn.base import clone
 
 from rrtpi_mj.domains import PuddleWorld
+from rrtpi_mj.errors import RRTPIError
 from rrtpi_mj.fpe import Experience, ValueFunction, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.rrtpi import RRTPI
 
@@ -239,7 +240,7 @@ def reproduction_share(
 
     now = CLOCKS[clock]
     world = PuddleWorld.preset("paper", controller="kinematic")
-    spent = {"after": 0.0, "before": 0.0, "fits": 0}
+    spent = {"after": 0.0, "before": 0.0, "fits": 0, "failed": 0}
     plain_values: dict[int, ValueFunction] = {}  # the plain loop's V for each of ours, for warm starts
 
     def both(experience: Experience, *, initial: ValueFunction | None = None, **options: Any) -> Any:
@@ -260,7 +261,10 @@ def reproduction_share(
         started = now()
         for iterations, samples in configs:
             for seed in range(runs):
-                RRTPI(world, samples, seed=seed).run(iterations)
+                try:
+                    RRTPI(world, samples, seed=seed).run(iterations)
+                except RRTPIError:  # a tree that stalls (the sweep records it as failed)
+                    spent["failed"] += 1
         total = now() - started - spent["before"]
     finally:
         rrtpi_module.fitted_policy_evaluation = original
@@ -293,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{share['runs']} RRTPI runs (1 x 15000 and 5 x 3000, seeds 0 .. {args.reproduction - 1}), "
             f"{args.clock} seconds: the runs {share['rrtpi_seconds']:.1f}, of which FPE {share['after']:.1f} "
             f"({share['fits']} fits); the plain loop's FPE on the same inputs {share['before']:.1f} "
-            f"({share['before'] / share['after']:.2f}x)"
+            f"({share['before'] / share['after']:.2f}x); {share['failed']} runs stopped on a stalled tree"
         )
         return 0
     world = PuddleWorld.preset("paper", controller="kinematic")
