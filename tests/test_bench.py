@@ -21,12 +21,14 @@ def load_bench():
 def test_quick_benchmark_writes_every_figure(tmp_path, monkeypatch):
     bench = load_bench()
     # Keep OMPL out (it is the optional [bench] extra) and the run short.
-    monkeypatch.setattr(bench, "ompl_geometric", lambda seconds: (_ for _ in ()).throw(ImportError()))
+    monkeypatch.setattr(bench, "ompl_geometric", lambda *args, **kwargs: (_ for _ in ()).throw(ImportError()))
     out = tmp_path / "bench.json"
     assert bench.main(["--quick", "--json", str(out)]) == 0
     figures = json.loads(out.read_text())
-    for key in ("kinematic", "kinematic_exact", "pd", "physics", "fpe", "memory", "targets"):
+    for key in ("kinematic", "kinematic_batch1", "pd", "pd_batch1", "physics", "fpe", "memory", "targets"):
         assert key in figures
+    # the default batch grows exactly batch 1's trees (what bench checks beside its timings)
+    assert all(row["identical_to_default"] for row in [*figures["kinematic_batch1"], figures["pd_batch1"]])
     assert all(row["nodes_per_second"] > 0 for row in figures["kinematic"])
     assert figures["physics"]["extensions_per_second"] > 0
     assert figures["memory"]["nodes"] == 10001
