@@ -432,7 +432,7 @@ def _render(
         progress=not quiet,
         rng=np.random.default_rng(seed),
         strip=strip,
-        motions=saved.plan_motions,  # the plan's motions when the run has one, else the tree path replayed
+        motions=saved.plan_motions or None,  # the plan's motions when it has any, else the tree path replayed
         substep_seconds=saved.plan_substep_seconds,
     )
     ended = {0: "ends in no terminal region", 1: "ends in the goal", 2: "ends in a hazard"}[stats.terminal]
