@@ -393,7 +393,7 @@ def test_toml_without_tomllib_or_tomli_is_a_clear_error(tmp_path, monkeypatch):
         ("puddle", '{"goal": {"type": "disc", "center": [5, 5], "radius": -1}}', "field 'goal': Disc radius"),
         ("puddle", '{"hazards": [{"type": "box", "lo": [1, 1], "hi": [2, 2], "h": 1}]}', "'hazards[0]': a box has"),
         ("puddle", '{"hazards": {"type": "box"}}', "field 'hazards' must be a list of regions"),
-        ("puddle", '{"hazards": [{"type": "box", "lo": [90, 90], "hi": [120, 95]}]}', "lies partly outside"),
+        ("puddle", '{"hazards": [{"type": "box", "lo": [110, 90], "hi": [120, 95]}]}', "lies wholly outside"),
         ("puddle", '{"robot": "reacher"}', "field 'robot' says 'reacher', but this is a puddle run"),
         ("reacher", '{"bounds": [[0, 0], [1, 1]]}', "field 'bounds': the reacher's state space is fixed"),
         ("reacher", '{"goal": {"type": "box", "lo": [0, 0], "hi": [0.1, 0.1]}}', "the reacher's goal is a target disc"),

@@ -25,7 +25,8 @@ BATCHES = (2, 5, 64, "auto", 10_000)
 
 def grow(world, samples, batch, seed=0, sampler=None, **kwargs):
     if sampler is None:
-        sampler = ParticlePdf.from_value(world.space, None, 5000, np.random.default_rng(seed)).sample
+        # the paper's unjittered particles repeat, so samples meet nodes already there (already_reached)
+        sampler = ParticlePdf.from_value(world.space, None, 5000, np.random.default_rng(seed), kind="paper").sample
     return construct_rrst(world, sampler, samples, np.random.default_rng(seed + 1), batch=batch, **kwargs)
 
 
@@ -112,7 +113,7 @@ def test_uniform_samples_on_a_young_tree_conflict_often_and_still_match():
 def test_construct_rrst_default_is_exact_and_batched():
     world = small_world("kinematic")
     ref, ref_stats = grow(world, 400, 1)
-    pdf = ParticlePdf.from_value(world.space, None, 5000, np.random.default_rng(0))
+    pdf = ParticlePdf.from_value(world.space, None, 5000, np.random.default_rng(0), kind="paper")
     tree, stats = construct_rrst(world, pdf.sample, 400, np.random.default_rng(1))
     assert_same_tree(ref, tree)
     assert_same_counters(ref_stats, stats)

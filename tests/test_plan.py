@@ -102,11 +102,11 @@ def small_run(request: pytest.FixtureRequest):
 def test_plan_from_a_run_ends_in_the_goal_avoids_puddles_and_is_deterministic(small_run) -> None:
     result, world = small_run, small_run.domain
     assert result.reached_goal
-    plan = result.plan(seed=5, starts=2)
-    again = result.plan(seed=5, starts=2)
+    plan = result.plan(seed=5)  # the default starts=4
+    again = result.plan(seed=5)
     assert np.array_equal(plan.path, again.path) and plan.length == again.length
     assert all(np.array_equal(a, b) for a, b in zip(plan.motions, again.motions, strict=True))
-    assert plan.reached_goal and plan.starts == 2
+    assert plan.reached_goal and plan.starts == 4
     assert world.goal.contains(plan.path[-1:])[0]
     # Never longer than the tree path, never shorter than the exact optimum.
     optimum = optimal_path(world).length

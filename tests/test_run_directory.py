@@ -69,6 +69,8 @@ def test_the_manifest_lists_what_was_written_and_render_adds_its_video(rendered)
         "best_path.csv": "run",
         "checkpoint": "run",
         "metrics.json": "run",
+        "plan.csv": "run",
+        "plan.npz": "run",
         "tree.npz": "run",
         "video.mp4": "render",
     }
@@ -120,8 +122,8 @@ def test_force_over_a_finished_run_replaces_only_what_it_wrote(finished, capsys)
 
 def test_force_that_fails_before_its_first_iteration_puts_everything_back(finished, capsys):
     before = snapshot(finished)
-    # 3 particles cannot feed 60 samples: the replacement fails in its first iteration.
-    assert main([*RUN, "--particles", "3", "--samples", "300", "--out", str(finished), "--force"]) == 2
+    # 3 of the paper's unjittered particles cannot feed 300 samples: the replacement fails in its first iteration.
+    assert main([*RUN, "--particles", "3", "--samples", "300", "--paper-sampling", "--out", str(finished), "--force"]) == 2
     capsys.readouterr()
     assert snapshot(finished) == before, "the earlier run, its video and the user's files are all back"
     assert not (finished.parent / f".{finished.name}.replaced").exists()
@@ -141,7 +143,7 @@ def test_an_interrupted_run_keeps_the_users_files(finished, how, capsys):
     after = snapshot(finished)
     assert {k: after[k] for k in user} == user
     assert len(read_checkpoint(finished).trees) == 2 and load_run(finished).metrics["iterations"] == 2
-    assert set(read_manifest(finished)) == {"metrics.json", "best_path.csv", "tree.npz", CHECKPOINT}
+    assert set(read_manifest(finished)) == {"metrics.json", "best_path.csv", "plan.csv", "plan.npz", "tree.npz", CHECKPOINT}
 
 
 def test_a_users_file_under_a_run_files_name_is_refused_not_overwritten(finished, capsys):
@@ -159,7 +161,8 @@ def test_a_users_file_under_a_run_files_name_is_refused_not_overwritten(finished
 def test_a_run_directory_from_before_the_manifest(finished, capsys):
     """Without a manifest, the files the earlier version wrote are the run's (not a video)."""
     (finished / MANIFEST).unlink()
-    (finished / "video.mp4").unlink()
+    for name in ("video.mp4", "plan.csv", "plan.npz"):  # that version wrote no plan, and render no manifest entry
+        (finished / name).unlink()
     assert main([*RUN, "--seed", "2", "--out", str(finished), "--force"]) == 0
     capsys.readouterr()
     assert (finished / "notes.txt").read_text() == NOTES and (finished / "my_video.mp4").is_file()
