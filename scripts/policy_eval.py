@@ -94,12 +94,15 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "start_ratio": float(np.mean(start_ratios)) if start_ratios else None,
     }
     if ok and "random" in ok[0]:
-        ratios = [x for r in ok for x in r["random_ratios"]]
+        # the mean ratio over every rollout that reached the goal, from the per-run means
+        reached = np.array([r["random"]["reach_rate"] * r["random"]["starts"] for r in ok])
+        means = np.array([r["random"]["mean_ratio_to_optimum"] or 0.0 for r in ok])
+        worst = [r["random"]["max_ratio_to_optimum"] for r in ok if r["random"]["max_ratio_to_optimum"]]
         row["random_reach"] = float(np.mean([r["random"]["reach_rate"] for r in ok]))
         row["random_worst_seed"] = float(np.min([r["random"]["reach_rate"] for r in ok]))
         row["random_hazard"] = float(np.mean([r["random"]["hazard_rate"] for r in ok]))
-        row["random_ratio"] = float(np.mean(ratios)) if ratios else None
-        row["random_ratio_p90"] = float(np.percentile(ratios, 90)) if ratios else None
+        row["random_ratio"] = float(np.sum(reached * means) / np.sum(reached)) if reached.sum() else None
+        row["random_ratio_worst"] = float(max(worst)) if worst else None
         row["seconds"] = float(np.mean([r["rrtpi_seconds"] for r in ok]))
     return row
 
@@ -122,7 +125,7 @@ def table(rows: list[tuple[str, float, dict[str, Any]]], args: argparse.Namespac
         "With noise, the tree and the rollouts are noisy.",
         "",
         "| preset | noise_std | runs | from the start: reaches goal | ratio | from random starts: reach "
-        "(mean) | worst seed | ended in a puddle | mean ratio | 90th pct ratio | RRTPI s |",
+        "(mean) | worst seed | ended in a puddle | mean ratio | worst ratio | RRTPI s |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for preset, noise, row in rows:
@@ -131,7 +134,8 @@ def table(rows: list[tuple[str, float, dict[str, Any]]], args: argparse.Namespac
             f"| {preset} | {noise:g} | {row['runs'] - row['failed']}{failed} | {fmt(row['start_reach'], pct=True)} | "
             f"{fmt(row['start_ratio'])} | {fmt(row.get('random_reach'), pct=True)} | "
             f"{fmt(row.get('random_worst_seed'), pct=True)} | {fmt(row.get('random_hazard'), pct=True)} | "
-            f"{fmt(row.get('random_ratio'))} | {fmt(row.get('random_ratio_p90'))} | {fmt(row.get('seconds'), '.1f')} |"
+            f"{fmt(row.get('random_ratio'))} | {fmt(row.get('random_ratio_worst'))} | "
+            f"{fmt(row.get('seconds'), '.1f')} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -170,10 +174,13 @@ def main(argv: list[str] | None = None) -> int:
             commands.append(saved["command"])
             everything.extend(saved["runs"])
         groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
-        for run in everything:
-            groups.setdefault((run["preset"], run["noise"]), []).append(run)
+        seen = set()
+        for run in everything:  # a run found in two files counts once (the first)
+            if (run["preset"], run["noise"], run["seed"]) not in seen:
+                seen.add((run["preset"], run["noise"], run["seed"]))
+                groups.setdefault((run["preset"], run["noise"]), []).append(run)
         rows = [(k[0].replace("reacher-easy", "reacher easy"), k[1], summarise(v)) for k, v in groups.items()]
-        args.seeds = ", ".join(sorted({str(r["seed"]) for r in everything}, key=int))
+        args.seeds = "; ".join(f"{k[0]} {k[1]:g}: {', '.join(str(r['seed']) for r in v)}" for k, v in groups.items())
         text = table(rows, args, "`, `".join(commands))
         args.out.write_text(text)
         print(text)
@@ -185,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
                 run = puddle_run(preset, args.controller, noise, seed, args)
                 runs.append(run)
                 print(json.dumps({k: v for k, v in run.items() if k != "random_ratios"}), flush=True)
+                if args.json is not None:  # every finished run is kept, should the rest not finish
+                    args.json.write_text(json.dumps({"command": command, "runs": [*everything, *runs]}, indent=1))
             rows.append((preset, noise, summarise(runs)))
             everything.extend(runs)
             print(rows[-1], flush=True)
