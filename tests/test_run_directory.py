@@ -123,7 +123,8 @@ def test_force_over_a_finished_run_replaces_only_what_it_wrote(finished, capsys)
 def test_force_that_fails_before_its_first_iteration_puts_everything_back(finished, capsys):
     before = snapshot(finished)
     # 3 of the paper's unjittered particles cannot feed 300 samples: the replacement fails in its first iteration.
-    assert main([*RUN, "--particles", "3", "--samples", "300", "--paper-sampling", "--out", str(finished), "--force"]) == 2
+    replacement = [*RUN, "--particles", "3", "--samples", "300", "--paper-sampling"]
+    assert main([*replacement, "--out", str(finished), "--force"]) == 2
     capsys.readouterr()
     assert snapshot(finished) == before, "the earlier run, its video and the user's files are all back"
     assert not (finished.parent / f".{finished.name}.replaced").exists()
@@ -143,7 +144,8 @@ def test_an_interrupted_run_keeps_the_users_files(finished, how, capsys):
     after = snapshot(finished)
     assert {k: after[k] for k in user} == user
     assert len(read_checkpoint(finished).trees) == 2 and load_run(finished).metrics["iterations"] == 2
-    assert set(read_manifest(finished)) == {"metrics.json", "best_path.csv", "plan.csv", "plan.npz", "tree.npz", CHECKPOINT}
+    written = {"metrics.json", "best_path.csv", "plan.csv", "plan.npz", "tree.npz", CHECKPOINT}
+    assert set(read_manifest(finished)) == written
 
 
 def test_a_users_file_under_a_run_files_name_is_refused_not_overwritten(finished, capsys):
