@@ -308,14 +308,19 @@ class Capsule(Region):
         ab = np.asarray(self.b) - np.asarray(self.a)
         return ab, float(np.hypot(*ab))
 
+    def _along(self, p: np.ndarray, ab: np.ndarray, length: float) -> np.ndarray:
+        """(N,) where on the axis (0 at a, 1 at b) the points p (relative to a) project, clipped.
+
+        Projected on the unit axis first, so that a capsule of huge length does not overflow.
+        """
+        if length == 0:
+            return np.zeros(len(p))
+        return np.clip(p @ (ab / length) / length, 0.0, 1.0)
+
     def contains(self, points: Any) -> np.ndarray:
         p = _as_points(points) - np.asarray(self.a)
         ab, length = self._axis
-        if length == 0:
-            t = np.zeros(len(p))
-        else:
-            t = np.clip(p @ ab / (length * length), 0.0, 1.0)
-        rel = p - t[:, None] * ab
+        rel = p - self._along(p, ab, length)[:, None] * ab
         return np.einsum("ij,ij->i", rel, rel) < self.radius**2
 
     def segment_interval(self, starts: Any, ends: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -349,8 +354,7 @@ class Capsule(Region):
     def signed_distance(self, points: Any) -> np.ndarray:
         p = _as_points(points) - np.asarray(self.a)
         ab, length = self._axis
-        t = np.zeros(len(p)) if length == 0 else np.clip(p @ ab / (length * length), 0.0, 1.0)
-        return np.linalg.norm(p - t[:, None] * ab, axis=1) - self.radius
+        return np.linalg.norm(p - self._along(p, ab, length)[:, None] * ab, axis=1) - self.radius
 
     def outline(self, n: int = 64) -> np.ndarray:
         a, b = np.asarray(self.a), np.asarray(self.b)

@@ -233,3 +233,21 @@ def test_puddles_from_a_generator_are_kept():
         PuddleWorld(start=(60, 40), puddles=(Box((50, 30), (70, 60)) for _ in range(1)))
     with pytest.raises(ConfigurationError, match="puddles must be a list"):
         PuddleWorld(start=(10, 10), puddles=None)
+
+
+def test_a_region_reaching_absurdly_far_is_refused_without_overflow():
+    """Regions may cross the border, but one reaching 1e6 x the space beyond it is refused
+    before any arithmetic on it overflows (numpy warnings are errors here)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for kwargs in (
+            {"goal": Capsule((0.0, 0.0), (0.0, 1e308), 1.0)},
+            {"puddles": [Capsule((0.0, 0.0), (1e308, 1e308), 1.0)]},
+            {"puddles": [Disc((50.0, 50.0), 1e300)]},
+        ):
+            with pytest.raises(ConfigurationError, match="times the size of the state space"):
+                PuddleWorld(controller="kinematic", **kwargs)
+        # far, but not absurdly: a wall drawn from beyond the border is fine
+        PuddleWorld(controller="kinematic", puddles=[Capsule((30.0, -1e5), (30.0, 40.0), 8.0)])

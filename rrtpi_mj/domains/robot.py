@@ -572,6 +572,10 @@ def _decode(value: Any) -> Any:
     return value
 
 
+#: how many times the workspace's size a region may reach beyond it (see ``check_regions``)
+FAR_FACTOR = 1e6
+
+
 def check_regions(
     regions: Sequence[tuple[Region, str]],
     space: Callable[[np.ndarray], np.ndarray],
@@ -603,7 +607,17 @@ def check_regions(
         r_lo, r_hi = region.bounds()
         return np.maximum(r_lo, low_arr), np.minimum(r_hi, high_arr)
 
+    # Beyond this a region's arithmetic (lengths, squared distances) can overflow; no region
+    # that reaches so far is needed to cover any part of the space.
+    reach = FAR_FACTOR * float(np.max(high_arr - low_arr)) + float(np.max(np.abs([low_arr, high_arr])))
     for region, what in regions:
+        with np.errstate(over="ignore", invalid="ignore"):
+            r_lo, r_hi = region.bounds()
+        if not (np.all(np.abs(r_lo) <= reach) and np.all(np.abs(r_hi) <= reach)):
+            raise ConfigurationError(
+                f"{what} {region!r} reaches more than {FAR_FACTOR:.0e} times the size of {where} beyond it; "
+                "keep regions within that (only their part inside counts)"
+            )
         box = within(region)
         if find_point([region.signed_distance, space], lo=box[0], hi=box[1])[0] is None:
             raise ConfigurationError(
