@@ -852,15 +852,11 @@ def _policy_from_random_starts(result: Any, world: Any, n: int, seed: int) -> di
     """The policy's reach rate and length ratio (to the optimum from each start) from n random starts."""
     import numpy as np
 
-    from rrtpi_mj.errors import ConfigurationError
-    from rrtpi_mj.optimal import optimal_path
     from rrtpi_mj.policy import evaluate_policy, random_starts
+    from rrtpi_mj.run_directory import optimal_length
 
     def optimum(start: Any) -> float | None:
-        try:
-            return optimal_path(world.with_options(start=tuple(start.tolist()))).length
-        except ConfigurationError:
-            return None
+        return optimal_length(world.with_options(start=tuple(start.tolist())))
 
     starts = random_starts(world, n, np.random.default_rng([seed, 13]))
     return {"seed": seed, **evaluate_policy(result.policy(), starts, seed=seed, optimum=optimum).to_dict()}
