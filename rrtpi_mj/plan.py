@@ -43,10 +43,10 @@ Shortcuts keep a path's way around the hazards, so ``plan_tree`` (what ``Result.
 plans from several tree paths, to the best node and to goal nodes spread over the goal, and
 keeps the best plan.
 
-This module uses only the Domain protocol (``extend``, ``classify``, ``space``,
-``min_move``); for a Robot it also records each extension's physics substeps (its
-``controller.move`` and ``stop_at_regions``, replayed with the generator state the
-extension used) so that a video can replay the plan.
+This module uses only the Domain protocol (``extend``, ``classify``, ``motion``, ``space``,
+``min_move``): it records each extension's substeps (``domain.motion``, replayed with the
+generator state the extension used; every physics substep for a simulated robot) so that a
+video can replay the plan.
 """
 
 from __future__ import annotations
@@ -58,7 +58,6 @@ from typing import Any
 import numpy as np
 
 from rrtpi_mj.domains.base import Domain, Terminal
-from rrtpi_mj.domains.robot import Robot
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.rrst import Tree
 from rrtpi_mj.validation import finite_float, positive_int
@@ -613,24 +612,18 @@ def _interpolate(space: Any, a: np.ndarray, b: np.ndarray, spacing: float) -> np
 
 
 def _motions(domain: Domain, chain: _Chain) -> tuple[np.ndarray, ...]:
-    """Every leg's simulated substeps: for a Robot, each extension replayed with the generator
-    state it used (``controller.move`` and ``stop_at_regions``, as its ``extend`` runs them);
-    for another domain, the extensions' ends."""
+    """Every leg's substeps: each extension replayed with the generator state it used
+    (``domain.motion``, every physics substep for a simulated robot, as its ``extend`` ran it)."""
     space = domain.space
-    robot = domain if isinstance(domain, Robot) else None
     motions = []
     for leg in chain.legs:
         pieces = [leg.states[:1]]
         for j in range(len(leg.states) - 1):
             sub = leg.states[j + 1 : j + 2]
-            if robot is not None and j < len(leg.snapshots):
+            if j < len(leg.snapshots):
                 gen = np.random.Generator(_bit_generator(leg.snapshots[j]))
-                motion = np.asarray(robot.controller.move(leg.states[j][None], leg.aim[None], gen)[0], dtype=float)
-                if np.all(np.isfinite(motion)):  # a valid extension never diverged
-                    stop = robot.stop_at_regions(motion[None])
-                    segment = int(stop.segment[0])
-                    if segment >= 0:
-                        motion = np.concatenate([motion[: segment + 1], stop.next_states[:1]])
+                motion = np.asarray(domain.motion(leg.states[j], leg.aim, gen), dtype=float)
+                if len(motion) >= 2:  # a valid extension never diverged
                     sub = motion[1:]
             # Continue the wrapped coordinates from the previous substep (the short way round).
             steps = space.difference(np.concatenate([pieces[-1][-1:], sub[:-1]]), sub)

@@ -36,7 +36,8 @@ class MinkIKController(LocalController):
     singularity the damping keeps each IK step bounded); nothing raises or diverges.
 
     Args:
-        model: the compiled model; every joint must be a planning coordinate.
+        model: the compiled model; the planning coordinates are hinge or slide joints (those
+            of ``pd``); every other joint is held still by a ``mink.DofFreezingTask``.
         frame_name: the frame to move (e.g. the reacher's "finger" body).
         frame_type: "body", "geom" or "site".
         pd: the joint-space PD servo that tracks the IK solution.
@@ -71,11 +72,16 @@ class MinkIKController(LocalController):
         )
         if mujoco.mj_name2id(model, object_type, frame_name) < 0:
             raise ConfigurationError(f"the model has no {frame_type} named {frame_name!r}")
-        if model.nq != len(pd.qpos_adr) or model.nq != model.nv:
+        planned = [j for j in range(model.njnt) if model.jnt_qposadr[j] in set(pd.qpos_adr.tolist())]
+        kinds = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        if len(planned) != len(pd.qpos_adr) or any(int(model.jnt_type[j]) not in kinds for j in planned):
             raise ConfigurationError(
-                f"the mink controller needs every joint to be a hinge or slide planning coordinate: the model "
-                f"has nq={model.nq}, nv={model.nv} for {len(pd.qpos_adr)} planning coordinates"
+                "the mink controller plans over hinge and slide joints only; every planning coordinate "
+                "must be the qpos of one of them"
             )
+        planned_dofs = {int(model.jnt_dofadr[j]) for j in planned}
+        #: the dofs IK must not move: every joint that is not planned is held
+        self._frozen = [d for d in range(model.nv) if d not in planned_dofs]
         if solver not in qpsolvers.available_solvers:
             raise ConfigurationError(f"QP solver {solver!r} is not installed; pip install qpsolvers[{solver}]")
         if not np.isfinite(noise_std) or noise_std < 0:
@@ -95,7 +101,7 @@ class MinkIKController(LocalController):
         self.damping = float(damping)
         self.solver = solver
         self.noise_std = float(noise_std)
-        self._mink: tuple[Any, Any, list[Any]] | None = None
+        self._mink: tuple[Any, Any, list[Any], list[Any]] | None = None
 
     # mink's objects hold MjData; they are rebuilt after unpickling (e.g. in a worker process).
     def __getstate__(self) -> dict[str, Any]:
@@ -103,21 +109,22 @@ class MinkIKController(LocalController):
         state["_mink"] = None
         return state
 
-    def _objects(self) -> tuple[Any, Any, list[Any]]:
+    def _objects(self) -> tuple[Any, Any, list[Any], list[Any]]:
         if self._mink is None:
             configuration = mink.Configuration(self.model)
             task = mink.FrameTask(self.frame_name, self.frame_type, position_cost=1.0, orientation_cost=0.0)
-            self._mink = (configuration, task, [mink.ConfigurationLimit(self.model)])
+            frozen = [mink.DofFreezingTask(self.model, dof_indices=self._frozen)] if self._frozen else []
+            self._mink = (configuration, task, [mink.ConfigurationLimit(self.model)], frozen)
         return self._mink
 
     def _q(self, state: np.ndarray) -> np.ndarray:
-        q = self.model.qpos0.copy()
+        q = self.pd.hold_qpos.copy()
         q[self.pd.qpos_adr] = state
         return q
 
     def frame_positions(self, states: np.ndarray) -> np.ndarray:
         """(B, 3) the frame's world position at each joint state (forward kinematics)."""
-        configuration, _, _ = self._objects()
+        configuration, _, _, _ = self._objects()
         out = np.empty((len(states), 3))
         for i, state in enumerate(np.asarray(states, dtype=float)):
             configuration.update(self._q(state))
@@ -137,7 +144,7 @@ class MinkIKController(LocalController):
         """
         states = np.asarray(states, dtype=float)
         goals = np.asarray(goals, dtype=float)
-        configuration, task, limits = self._objects()
+        configuration, task, limits, frozen = self._objects()
         out = np.empty_like(states)
         for i, state in enumerate(states):
             configuration.update(self._q(state))
@@ -154,7 +161,15 @@ class MinkIKController(LocalController):
                 # body twist, whose translation part mixes in any orientation difference).
                 rotation = configuration.get_transform_frame_to_world(self.frame_name, self.frame_type).rotation()
                 task.set_target(mink.SE3.from_rotation_and_translation(rotation, aim))
-                velocity = mink.solve_ik(configuration, [task], 1.0, self.solver, damping=self.damping, limits=limits)
+                velocity = mink.solve_ik(
+                    configuration,
+                    [task],
+                    1.0,
+                    self.solver,
+                    damping=self.damping,
+                    limits=limits,
+                    constraints=frozen or None,
+                )
                 # Backtracking: near a singularity the full Gauss-Newton step can overshoot.
                 for fraction in _LINE_SEARCH:
                     configuration.update(configuration.integrate(velocity, fraction))

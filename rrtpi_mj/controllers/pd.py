@@ -38,6 +38,11 @@ class PDController(LocalController):
         horizon: physics steps per extension, >= 1.
         noise_std: standard deviation of a Gaussian offset added to each setpoint, per
             extension, in state-space units (0 = deterministic).
+        actuators: (d,) the id of the servo driving each planning coordinate (default: actuator
+            i drives coordinate i, and the model has no other actuators). Any other actuator
+            holds its joint at ``hold_qpos`` (a position servo) or stays at control 0.
+        hold_qpos: (nq,) where every joint starts each extension (the planned ones are then set
+            to the node's state); default the model's qpos0.
     """
 
     def __init__(
@@ -49,6 +54,8 @@ class PDController(LocalController):
         *,
         horizon: int = 30,
         noise_std: float = 0.0,
+        actuators: Sequence[int] | np.ndarray | None = None,
+        hold_qpos: np.ndarray | None = None,
     ) -> None:
         if not np.isfinite(step) or step <= 0:
             raise ConfigurationError(f"step must be a positive number, got {step!r}")
@@ -56,12 +63,15 @@ class PDController(LocalController):
         if not np.isfinite(noise_std) or noise_std < 0:
             raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
         adr = np.asarray(qpos_adr, dtype=int)
-        if len(adr) != space.dim or model.nu != space.dim:
+        act = np.arange(space.dim) if actuators is None else np.asarray(actuators, dtype=int).reshape(-1)
+        if len(adr) != space.dim or len(act) != space.dim or (actuators is None and model.nu != space.dim):
             raise ConfigurationError(
                 f"the PD controller needs one position actuator per planning coordinate: the "
                 f"model has {model.nu} actuators for {space.dim} coordinates"
             )
-        for i in range(model.nu):
+        for k, i in enumerate(act):
+            if not 0 <= i < model.nu:
+                raise ConfigurationError(f"actuator id {i} is out of range: the model has {model.nu} actuators")
             joint = model.actuator_trnid[i, 0]
             is_servo = (
                 model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT
@@ -69,11 +79,14 @@ class PDController(LocalController):
                 and model.actuator_gainprm[i, 0] > 0
                 and model.actuator_biasprm[i, 1] < 0
             )
-            if not is_servo or model.jnt_qposadr[joint] != adr[i]:
+            if not is_servo or model.jnt_qposadr[joint] != adr[k]:
                 raise ConfigurationError(
                     f"actuator {i} ({model.actuator(i).name!r}) must be a <position> servo with "
-                    f"kp > 0 on the joint of planning coordinate {i}"
+                    f"kp > 0 on the joint of planning coordinate {k}"
                 )
+        hold = model.qpos0.copy() if hold_qpos is None else np.asarray(hold_qpos, dtype=float).reshape(-1)
+        if hold.shape != (model.nq,) or not np.all(np.isfinite(hold)):
+            raise ConfigurationError(f"hold_qpos must be {model.nq} finite numbers (the model's qpos), got {hold_qpos!r}")
         self.model = model
         self.space = space
         self.step = float(step)
@@ -85,10 +98,24 @@ class PDController(LocalController):
         self._nstate = mujoco.mj_stateSize(model, spec)
         self._qpos_offset = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
         self._qvel_offset = self._qpos_offset + model.nq
+        self.actuators = act
+        self.hold_qpos = hold
         data = mujoco.MjData(model)
         mujoco.mj_resetData(model, data)
+        data.qpos[:] = hold
         self._template = np.empty(self._nstate)
         mujoco.mj_getState(model, data, self._template, spec)
+        # The actuators that drive no planning coordinate hold their joint's held position
+        # (a position servo) or stay at 0 (any other actuator).
+        self._ctrl = np.zeros(model.nu)
+        for i in range(model.nu):
+            if i in act:
+                continue
+            servo = model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT and (
+                model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
+            )
+            if servo:
+                self._ctrl[i] = hold[model.jnt_qposadr[model.actuator_trnid[i, 0]]]
         self._data = data
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
         self._datas = [mujoco.MjData(model) for _ in range(max(1, cores or 1))]
@@ -144,7 +171,8 @@ class PDController(LocalController):
         start = np.where(bad[:, None], 0.0, states)
         init = np.tile(self._template, (n, 1))
         init[:, self._qpos_offset + self.qpos_adr] = start
-        control = np.ascontiguousarray(np.where(bad[:, None], start, setpoints)[:, None, :])
+        control = np.tile(self._ctrl, (n, 1, 1))
+        control[:, 0, self.actuators] = np.where(bad[:, None], start, setpoints)
         threaded = n >= _THREADED_BATCH and len(self._datas) > 1
         out, _ = rollout.rollout(
             self.model,
@@ -160,7 +188,7 @@ class PDController(LocalController):
         reset = np.any(np.abs(out[:, :, 0] - clock) > 0.25 * dt, axis=1)
         # A reset in the last step leaves the clock right but the state exactly at rest at
         # qpos0 (the only way to see it with horizon 1).
-        qpos0 = self.model.qpos0[self.qpos_adr]
+        qpos0 = self.model.qpos0[self.qpos_adr]  # where MuJoCo's reset puts the joints
         qvel = out[:, -1, self._qvel_offset : self._qvel_offset + self.model.nv]
         at_qpos0 = np.all(qpos[:, -1] == qpos0, axis=1) & np.all(qvel == 0.0, axis=1)
         reset |= at_qpos0 & np.any(start != qpos0, axis=1)
@@ -186,8 +214,8 @@ class PDController(LocalController):
             "horizon": self.horizon,
             "noise_std": self.noise_std,
             "timestep": float(self.model.opt.timestep),
-            "kp": self.model.actuator_gainprm[:, 0].tolist(),
-            "kv": (-self.model.actuator_biasprm[:, 2]).tolist(),
+            "kp": self.model.actuator_gainprm[self.actuators, 0].tolist(),
+            "kv": (-self.model.actuator_biasprm[self.actuators, 2]).tolist(),
         }
 
 

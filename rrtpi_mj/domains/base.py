@@ -171,6 +171,19 @@ class Domain(abc.ABC):
     def classify(self, states: np.ndarray) -> np.ndarray:
         """(N,) int8 Terminal codes of the given (N, d) states."""
 
+    def motion(
+        self, state: np.ndarray, target: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(K, d) the states one extension from ``state`` toward ``target`` passes through, ending
+        where it stops (its first terminal state, or its end), for replaying and drawing it.
+
+        The default is the extension's two ends; a simulated robot returns every physics substep.
+        """
+        state = np.asarray(state, dtype=float)
+        extra = {} if noise is None else {"noise": np.asarray(noise, dtype=float).reshape(1, -1)}
+        out = self.extend(state[None], np.asarray(target, dtype=float)[None], rng, **extra)
+        return np.stack([state, out.next_states[0]])
+
     def config(self) -> dict[str, Any]:
         """A JSON-able description of the domain, for metrics files."""
         return {"type": type(self).__name__}

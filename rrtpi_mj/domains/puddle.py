@@ -18,6 +18,7 @@ from rrtpi_mj.controllers.pd import PDController
 from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, model_file
 from rrtpi_mj.domains.robot import Robot, as_regions, check_regions
+from rrtpi_mj.domains.terminals import RegionTerminals
 from rrtpi_mj.errors import ConfigurationError, ModelError
 from rrtpi_mj.regions import Box, Capsule, Region
 from rrtpi_mj.validation import MIN_STEP, check_box
@@ -173,13 +174,15 @@ class PuddleWorld(Robot):
         )
         self.goal: Region = goal
         self.hazards: tuple[Region, ...] = puddles
+        self.terminals = RegionTerminals(goal, puddles)
         self.start = self._check_start(start)
 
         self.model_path = model_path(DEFAULT_MODEL) if model is None else Path(self._args["model"])
         self.model = self._build_model(isinstance(controller, str) and controller == "pd")
         self.qpos_adr = np.array([self.model.joint(n).qposadr[0] for n in JOINTS])
         self.controller, self.controller_name = self._make_controller(controller, step, noise_std, horizon)
-        self.step = self.controller.step
+        self.step = self.joint_step = self.controller.step
+        self.step_unit = "paper units"
         self.min_move = MIN_MOVE * self.step
 
     def _make_controller(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib.resources
 from collections.abc import Sequence
 from typing import Any
@@ -11,14 +12,15 @@ import numpy as np
 
 from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.pd import PDController
-from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, use_position_servos
+from rrtpi_mj.domains.joints import JointGroup
 from rrtpi_mj.domains.robot import Robot, as_regions, check_regions
+from rrtpi_mj.domains.terminals import GeomTerminals
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.regions import Disc, Region
 from rrtpi_mj.validation import finite_float
 
-__all__ = ["CONTROLLERS", "PRESETS", "Reacher", "reacher_xml_path"]
+__all__ = ["CONTROLLERS", "PRESETS", "Reacher", "reacher_spec", "reacher_xml_path"]
 
 CONTROLLERS = ("pd", "mink")
 
@@ -33,6 +35,15 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 JOINTS = ("shoulder", "wrist")
 FINGER = "finger"
+#: the site added at the finger body's origin: the point that must reach the target
+SITE = "fingertip"
+#: the arm's collision geoms: every link counts against the obstacles
+ROBOT_GEOMS = ("arm", "hand", "finger")
+#: the height of the links' axes (the arm body sits at z = 0.01) and the obstacle slabs, which
+#: span z in [0, 0.03], wider than the links' radius 0.01 about their axes
+ARM_Z = 0.01
+OBSTACLE_Z = 0.015
+OBSTACLE_HALF_HEIGHT = 0.015
 #: PD servo gains (shoulder, wrist), at dm_control's timestep 0.02 s with the implicitfast
 #: integrator (kv is then integrated implicitly). Chosen for the stretched arm's inertia
 #: (1.5e-3 and 1.9e-4 kg m^2): a 0.1 rad step settles to within 1e-4 rad in 25 steps with
@@ -61,6 +72,38 @@ def reacher_xml_path() -> str:
     return str(path)
 
 
+def reacher_spec(
+    target: Sequence[float], target_radius: float, obstacles: Sequence[Region], spec: mujoco.MjSpec | None = None
+) -> mujoco.MjSpec:
+    """The reacher scene as an MjSpec: dm_control's arm with position servos (``KP``, ``KV``) and
+    the implicitfast integrator, the target moved, a ``fingertip`` site at the finger body's
+    origin, and the obstacles as geoms ``obstacle_*`` in the arm's plane (vertical slabs of each
+    region's shape spanning the links' heights, so that MuJoCo's 3-D collision test is exactly
+    the planar one; visual-only in physics, as the suite disables contacts anyway).
+
+    ``rrtpi_mj.domains.arm.MjcfArm`` plans on it as on any MJCF arm (tests/test_arm.py shows it
+    grows the same trees as ``Reacher``).
+
+    Args:
+        target: (x, y) the target's centre, metres.
+        target_radius: its radius, metres.
+        obstacles: obstacle regions in the plane.
+        spec: the suite's reacher spec to edit (default: loaded from the installed dm_control).
+    """
+    spec = load_spec(reacher_xml_path()) if spec is None else spec
+    use_position_servos(spec, JOINTS, KP, KV)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    geom = spec.geom("target")
+    geom.pos = [*(float(c) for c in target), float(geom.pos[2])]
+    geom.size = [float(target_radius), 0, 0]
+    geom.rgba = list(TARGET_RGBA)
+    tip = spec.body(FINGER).add_site()
+    tip.name = SITE
+    for i, obstacle in enumerate(obstacles):
+        add_region_geom(spec, obstacle, f"obstacle_{i}", OBSTACLE_RGBA, OBSTACLE_Z, thickness=OBSTACLE_HALF_HEIGHT)
+    return spec
+
+
 class Reacher(Robot):
     """dm_control's two-link reacher, planning over (shoulder, wrist) joint angles.
 
@@ -69,22 +112,26 @@ class Reacher(Robot):
     (``KP``, ``KV``) and the integrator by implicitfast (dm_control's Euler integrates the
     servo damping explicitly, which these gains would make unstable at its 0.02 s
     timestep); the suite's target sphere is moved to ``target`` and given
-    ``target_radius``, and the obstacles are added as visual-only cylinders.
+    ``target_radius``, and the obstacles are added as geoms in the arm's plane: vertical slabs
+    of each region's shape spanning the links' heights. They are visual-only in physics (the
+    suite disables contacts, and the arm's dynamics stay the suite's); the terminal detector
+    (``rrtpi_mj.domains.terminals.GeomTerminals``) finds contacts on a detection twin of the
+    model in which only the arm's geoms (``arm``, ``hand``, ``finger``) and the obstacles collide.
 
     The shoulder wraps around (angles are kept in [-pi, pi)); the wrist is limited to the joint's range
-    (+-160 degrees). The fingertip is the ``finger`` body. Rewards: ``step_reward`` per
-    transition, ``goal_reward`` when the fingertip enters the target disc, and
-    ``obstacle_reward`` when it enters an obstacle (both terminal), tested along every
-    physics substep of the motion.
+    (+-160 degrees). The fingertip is the site ``fingertip`` at the ``finger`` body's origin.
+    Rewards: ``step_reward`` per transition, ``goal_reward`` when the fingertip enters the
+    target disc, and ``obstacle_reward`` when any link (arm, hand or finger) touches an
+    obstacle (both terminal), tested by MuJoCo on every physics substep of the motion; a
+    motion stops at the first substep that is terminal.
 
     Args:
         start: (shoulder, wrist) start angles, radians.
         target: (x, y) centre of the target, metres; must be within the arm's reach.
         target_radius: radius of the target disc (dm_control's easy 0.05, hard 0.015).
-        obstacles: terminal regions of the fingertip (Disc, Box or Capsule), metres. One may
-            stick out of the fingertip's reach (only its reachable part counts); one wholly
-            out of reach is refused, and so is a target every reachable point of which lies
-            in an obstacle.
+        obstacles: obstacle regions in the plane (Disc, Box or Capsule), metres, terminal for
+            every link. One may stick out of the fingertip's reach; one wholly out of reach is
+            refused, and so is a target every reachable point of which lies in an obstacle.
         controller: "pd" (joint-space PD servo toward the point ``step`` radians along the
             direction of the sample), "mink" (differential IK moves the fingertip at most
             ``step`` metres toward the sample's fingertip position; a PD servo tracks the
@@ -185,43 +232,51 @@ class Reacher(Robot):
         self.hazards = obstacles
         self.target = np.asarray(center)
         self.target_radius = goal.radius
+        self.model = self._build_model(spec)
+        self.qpos_adr = self.joints.qpos_adr
         self.start = self._check_start(start)
 
-        self.model = self._build_model(spec)
-        self.qpos_adr = np.array([self.model.joint(n).qposadr[0] for n in JOINTS])
         self.controller, self.controller_name = self._make_controller(controller, step, noise_std, horizon)
         self.step = self.controller.step
+        self.step_unit = "rad" if self.controller_name == "pd" else "m"
+        self.joint_step = self.step if self.controller_name == "pd" else PD_STEP
         self.min_move = MIN_MOVE
 
     def _kinematics(self, model: mujoco.MjModel) -> None:
-        """Link geometry and joint range from the model, for the planar forward kinematics."""
+        """The joint group and the links' offsets from the model (for the reach annulus)."""
         arm, hand, finger = (model.body(n) for n in ("arm", "hand", FINGER))
         for body in (hand, finger):
             if abs(float(body.pos[2])) > 1e-12:
                 raise ConfigurationError("the reacher's links must lie in the plane")
+        self.joints = JointGroup.from_model(model, JOINTS, where="dm_control's reacher")
+        if self.joints.space.wrap != (True, False):
+            raise ConfigurationError("the reacher's shoulder must be unlimited (it wraps) and its wrist limited")
+        self.space = self.joints.space
         self.base = np.asarray(arm.pos[:2], dtype=float)
         self.links = np.stack([np.asarray(hand.pos[:2]), np.asarray(finger.pos[:2])])  # (2, 2) offsets
         lengths = np.linalg.norm(self.links, axis=1)
-        wrist = model.joint("wrist")
-        low, high = (float(x) for x in wrist.range)
-        self.space = StateSpace((-np.pi, low), (np.pi, high), wrap=(True, False))
+        low, high = self.space.low[1], self.space.high[1]
         # The reachable annulus: the wrist bent as far as it goes to fully stretched.
         fold = max(abs(low), abs(high))
-        bent = float(np.hypot(*(self.links[0] + _rotate(self.links[1], np.array([fold]))[0])))
+        c, s = np.cos(fold), np.sin(fold)
+        bent_tip = self.links[0] + np.array([c * self.links[1][0] - s * self.links[1][1], s * self.links[1][0] + c * self.links[1][1]])
+        bent = float(np.hypot(*bent_tip))
         self.reach = (bent if fold < np.pi else abs(lengths[0] - lengths[1]), float(lengths.sum()))
-        if model.joint("shoulder").limited:
-            raise ConfigurationError("the reacher's shoulder must be unlimited to wrap around")
 
     def _build_model(self, spec: mujoco.MjSpec) -> mujoco.MjModel:
-        use_position_servos(spec, JOINTS, KP, KV)
-        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-        target = spec.geom("target")
-        target.pos = [*self.target, float(target.pos[2])]
-        target.size = [self.target_radius, 0, 0]
-        target.rgba = list(TARGET_RGBA)
-        for i, obstacle in enumerate(self.hazards):
-            add_region_geom(spec, obstacle, f"obstacle_{i}", OBSTACLE_RGBA, 0.01, thickness=0.01)
-        return compile_spec(spec, reacher_xml_path())
+        """The physics model of ``reacher_spec``; the terminal detector is built from the same spec."""
+        spec = reacher_spec(self.target, self.target_radius, self.hazards, spec)
+        model = compile_spec(spec, reacher_xml_path())
+        self.terminals = GeomTerminals(
+            spec,
+            JointGroup.from_model(model, JOINTS, where="dm_control's reacher"),
+            hazards=["obstacle_"] if self.hazards else [],
+            site=SITE,
+            target=(*self.target, ARM_Z),
+            target_radius=self.target_radius,
+            robot_geoms=ROBOT_GEOMS,
+        )
+        return model
 
     def _make_controller(
         self, controller: Any, step: float | None, noise_std: float | None, horizon: int | None
@@ -252,27 +307,35 @@ class Reacher(Robot):
         from rrtpi_mj.controllers.mink_ik import MinkIKController  # imports mink: only when used
 
         servo = PDController(self.model, self.space, PD_STEP, qpos_adr, horizon=horizon)
-        return MinkIKController(self.model, FINGER, "body", servo, step, noise_std=noise), "mink"
+        return MinkIKController(self.model, SITE, "site", servo, step, noise_std=noise), "mink"
 
-    @property
-    def policy_radius(self) -> float:
-        """Joint-space radius of the policy's candidates: the pd step (mink's step is in metres)."""
-        return self.step if self.controller_name == "pd" else PD_STEP
-
-    # -- kinematics ---------------------------------------------------------------------------
+    # -- kinematics (MuJoCo's own) -------------------------------------------------------------
 
     def arm_points(self, states: np.ndarray) -> np.ndarray:
-        """(..., 3, 2) shoulder, wrist and fingertip positions in the plane, metres."""
+        """(..., 3, 2) shoulder, wrist and fingertip positions in the plane, metres (mj_kinematics)."""
         q = np.asarray(states, dtype=float)
-        elbow = self.base + _rotate(self.links[0], q[..., 0])
-        tip = elbow + _rotate(self.links[1], q[..., 0] + q[..., 1])
-        base = np.broadcast_to(self.base, elbow.shape)
-        return np.stack([base, elbow, tip], axis=-2)
+        flat = q.reshape(-1, 2)
+        data = self._kinematics_data
+        bodies = [self.model.body(n).id for n in ("arm", "hand", FINGER)]
+        out = np.empty((len(flat), 3, 2))
+        for i, state in enumerate(flat):
+            data.qpos[self.qpos_adr] = state
+            mujoco.mj_kinematics(self.model, data)
+            out[i] = data.xpos[bodies, :2]
+        return out.reshape(*q.shape[:-1], 3, 2)
 
     def workspace(self, states: np.ndarray) -> np.ndarray:
-        """(..., 2) the fingertip position of joint states (..., 2)."""
-        q = np.asarray(states, dtype=float)
-        return self.base + _rotate(self.links[0], q[..., 0]) + _rotate(self.links[1], q[..., 0] + q[..., 1])
+        """(..., 2) the fingertip position of joint states (..., 2), metres (mj_kinematics)."""
+        return self.arm_points(states)[..., 2, :]
+
+    @functools.cached_property
+    def _kinematics_data(self) -> mujoco.MjData:
+        return mujoco.MjData(self.model)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state.pop("_kinematics_data", None)
+        return state
 
     def config(self) -> dict[str, Any]:
         import dm_control
@@ -285,10 +348,3 @@ class Reacher(Robot):
             "model": f"dm_control {getattr(dm_control, '__version__', '?')} suite/reacher.xml",
             "servo": {"kp": list(KP), "kv": list(KV), "integrator": "implicitfast"},
         }
-
-
-def _rotate(offset: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """(..., 2) the planar vector ``offset`` rotated by each angle."""
-    angle = np.asarray(angle, dtype=float)
-    c, s = np.cos(angle), np.sin(angle)
-    return np.stack([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]], axis=-1)

@@ -1,15 +1,20 @@
-"""The Robot protocol: a MuJoCo robot task whose terminal regions live in a planar workspace.
+"""The Robot protocol: a MuJoCo model, a joint group, a terminal detector and local controllers.
 
 A ``Robot`` is a ``Domain`` (what the algorithm needs) plus what the command line, the
-figures and the experiments need: a name, presets, controllers, the compiled MuJoCo model
-and a map ``workspace(states)`` from planning states to the plane where the goal and the
-hazards are drawn (the identity for the point mass, the fingertip for an arm).
+figures and the experiments need: a name, presets, controllers and the compiled MuJoCo model.
+It is made of four parts, each its own object:
 
-The generative model is shared: ``extend`` runs the robot's local controller, maps every
-physics substep of the motion into the workspace and stops it where it first enters a
-region (``first_region_entry``, exact on the straight chord between every two substeps'
-workspace points; for an arm the fingertip's true path between them is a slight arc). A robot module
-therefore only builds its model, its controller and its workspace map.
+* ``model``: the compiled MuJoCo scene (physics, rendering);
+* the planned joints (``space``, ``qpos_adr``; ``rrtpi_mj.domains.joints.JointGroup`` for
+  arms): a planning state is their positions, every other joint is held;
+* ``terminals``: a ``TerminalDetector`` (``rrtpi_mj.domains.terminals``) that says where a
+  simulated motion first becomes terminal: analytic regions (the point mass) or the model's
+  own geometry found by MuJoCo's collision detection (the arms);
+* ``controller``: the local controller behind ExtendTowards (``rrtpi_mj.controllers``).
+
+The generative model is shared: ``extend`` runs the controller, hands every physics substep
+of the motion to the detector and stops the motion where it first becomes terminal. A robot
+module therefore only builds its model, its joint group, its detector and its controller.
 """
 
 from __future__ import annotations
@@ -18,12 +23,13 @@ import abc
 import functools
 import inspect
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from rrtpi_mj.domains.base import Domain, Terminal, Transition, first_region_entry, padded_bounds
+from rrtpi_mj.domains.base import Domain, Terminal, Transition
+from rrtpi_mj.domains.terminals import RegionTerminals, Stop, TerminalDetector
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.mdp import MDP, PAPER, get_mdp
 from rrtpi_mj.regions import Region, find_point, region_from_dict
@@ -61,30 +67,15 @@ def as_regions(regions: Any, what: str) -> tuple[Region, ...]:
     return out
 
 
-class Stop(NamedTuple):
-    """Where a batch of motions ends (see ``Robot.stop_at_regions``).
-
-    Attributes:
-        next_states: (B, d) the first entry into a region, or the motion's last state.
-        codes: (B,) int8 Terminal codes of the next states.
-        segment: (B,) the substep segment path[j] -> path[j+1] the entry lies on, -1 where
-            the motion entered no region.
-    """
-
-    next_states: np.ndarray
-    codes: np.ndarray
-    segment: np.ndarray
-
-
 class Robot(Domain):
-    """A Domain backed by a MuJoCo model, with a goal and hazards in a planar workspace.
+    """A Domain backed by a MuJoCo model: planned joints, a terminal detector, local controllers.
 
     Subclasses set, in their constructor: ``space``, ``start``, ``gamma``, ``min_move``,
-    ``goal``, ``hazards``, ``model``, ``controller``, ``controller_name``, ``step`` and the
-    three rewards (``_set_rewards``); and implement ``workspace``. A robot is immutable once
-    built (its region boxes and bounds are cached on first use): for other regions or
-    options, build a new one (``with_options``). Class attributes name the
-    robot for the command line and list its presets and controllers.
+    ``model``, ``qpos_adr``, ``terminals``, ``controller``, ``controller_name``, ``step``,
+    ``step_unit``, ``joint_step`` and the three rewards (``_set_mdp``). Robots whose terminals
+    are analytic regions also set ``goal`` and ``hazards`` (Regions) and ``workspace``. A robot
+    is immutable once built: for other options build a new one (``with_options``). Class
+    attributes name the robot for the command line and list its presets and controllers.
     """
 
     #: the robot's name on the command line (``rrtpi-mj run NAME``) and in run directories
@@ -122,9 +113,16 @@ class Robot(Domain):
     _args: dict[str, Any]
 
     model: mujoco.MjModel
+    #: where a simulated motion first becomes terminal (rrtpi_mj.domains.terminals)
+    terminals: TerminalDetector
     controller: LocalController
     controller_name: str
+    #: the controller's step, in ``step_unit`` (radians or metres in joint space, metres in task space)
     step: float
+    step_unit: str = ""
+    #: the step in planning-state units: the policy's candidate radius and the bounds' slack
+    #: (equal to ``step`` for a joint-space controller)
+    joint_step: float
     goal: Region
     hazards: tuple[Region, ...]
     step_reward: float
@@ -133,9 +131,17 @@ class Robot(Domain):
     #: the reward model and the RRTPI settings it recommends (rrtpi_mj.mdp)
     mdp: MDP = PAPER
 
-    @abc.abstractmethod
     def workspace(self, states: np.ndarray) -> np.ndarray:
-        """(..., 2) the workspace point (where regions are tested) of planning states (..., d)."""
+        """(..., 2) the planar point of planning states (..., d) that a 2-D figure draws (the
+        point mass, the reacher's fingertip); robots without one raise NotImplementedError."""
+        raise NotImplementedError(f"{type(self).__name__} has no planar workspace point")
+
+    def qpos(self, states: np.ndarray) -> np.ndarray:
+        """(N, nq) the model's full qpos at planning states (N, d), the other joints held (for rendering)."""
+        states = np.asarray(states, dtype=float).reshape(-1, self.space.dim)
+        out = np.tile(self.model.qpos0, (len(states), 1))
+        out[:, self.qpos_adr] = states
+        return out
 
     # -- construction helpers ---------------------------------------------------------------
 
@@ -298,20 +304,14 @@ class Robot(Domain):
 
     @property
     def regions(self) -> list[tuple[Region, Terminal]]:
-        """Every terminal region of the workspace with its kind, the goal first."""
-        return [(self.goal, Terminal.GOAL), *((h, Terminal.HAZARD) for h in self.hazards)]
-
-    def classify_points(self, points: np.ndarray) -> np.ndarray:
-        """(N,) int8 Terminal codes of workspace points (N, 2); the goal wins ties."""
-        points = np.asarray(points, dtype=float).reshape(-1, 2)
-        codes = np.zeros(len(points), dtype=np.int8)
-        for region, code in reversed(self.regions):
-            codes[region.contains(points)] = code
-        return codes
+        """Every analytic terminal region with its kind, the goal first (empty for a robot whose
+        terminals come from its model's geometry only)."""
+        terminals = self.terminals
+        return terminals.regions if isinstance(terminals, RegionTerminals) else []
 
     def classify(self, states: np.ndarray) -> np.ndarray:
         states = np.asarray(states, dtype=float).reshape(-1, self.space.dim)
-        return self.classify_points(self.workspace(states))
+        return self.terminals.classify(states)
 
     def reward_of(self, codes: np.ndarray) -> np.ndarray:
         """(B,) the reward of reaching states of these Terminal codes."""
@@ -324,77 +324,27 @@ class Robot(Domain):
         table[_GOAL], table[_HAZARD] = self.goal_reward, self.hazard_reward
         return table
 
-    def stop_at_regions(self, path: np.ndarray) -> Stop:
-        """Where each motion ends: its first entry into a region, or its last state.
+    def stop(self, path: np.ndarray) -> Stop:
+        """Where each motion (B, K, d) ends: the terminal detector's first terminal state, or
+        its last state (see ``TerminalDetector.stop``)."""
+        return self.terminals.stop(np.asarray(path, dtype=float))
 
-        Args:
-            path: (B, K, d) planning states along each motion (K >= 2).
-
-        Returns:
-            A Stop. A terminal next state is interpolated between the two substeps whose
-            workspace chord enters the region, and always classifies as that region. An
-            entry whose interpolated state falls outside the region (the chord grazes it
-            where the workspace map bends) is no entry: the search goes on along the rest
-            of the motion.
-        """
-        path = np.asarray(path, dtype=float)
-        next_states, codes, segments, grazed = self._first_entry(path)
-        for row in np.flatnonzero(grazed >= 0):  # rare: search the rest of that motion
-            offset = 0
-            segment = int(grazed[row])
-            while segment >= 0 and path.shape[1] - (offset + segment + 1) >= 2:
-                offset += segment + 1
-                state, code, seg, graze = self._first_entry(path[row : row + 1, offset:])
-                next_states[row], codes[row], segment = state[0], code[0], int(graze[0])
-                segments[row] = offset + seg[0] if seg[0] >= 0 else -1
-        return Stop(next_states, codes, segments)
-
-    @functools.cached_property
-    def _region_boxes(self) -> np.ndarray:
-        """(R, 2, 2) every region's bounding box (lo, hi), in ``regions`` order."""
-        return np.array([padded_bounds(region) for region, _ in self.regions]).reshape(-1, 2, 2)
-
-    def _first_entry(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """One pass of ``stop_at_regions``: next states, codes, entry segments, grazed segments."""
-        points = self.workspace(path)
-        # Most motions are far from every region: find those whose bounding box meets one, in
-        # one vectorised test, and run the exact tests on them alone.
-        boxes = self._region_boxes
-        lo, hi = np.fmin.reduce(points, axis=1), np.fmax.reduce(points, axis=1)  # NaN-tolerant
-        near = np.all((hi[:, None, :] > boxes[None, :, 0, :]) & (lo[:, None, :] < boxes[None, :, 1, :]), axis=2)
-        near_rows = np.flatnonzero(near.any(axis=1))
-        n = len(path)
-        next_states = path[:, -1].copy()
-        codes = np.zeros(n, dtype=np.int8)
-        segments = np.full(n, -1)
-        grazed = np.full(n, -1)
-        if len(near_rows):
-            sub = self._exact_entry(path[near_rows], points[near_rows])
-            next_states[near_rows], codes[near_rows], segments[near_rows], grazed[near_rows] = sub
-        return next_states, codes, segments, grazed
-
-    def _exact_entry(
-        self, path: np.ndarray, points: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        regions = self.regions
-        # Region i is coded i + 1, so that the check below tests the very region entered.
-        entry = first_region_entry(points, [r for r, _ in regions], list(range(1, len(regions) + 1)))
-        kinds = np.array([0, *(int(c) for _, c in regions)], dtype=np.int8)
-        rows = np.arange(len(path))
-        seg = np.maximum(entry.segment, 0)
-        p0, p1 = path[rows, seg], path[rows, seg + 1]
-        stop = p0 + entry.t[:, None] * (p1 - p0)
-        hit = entry.segment >= 0
-        ok = hit.copy()
-        if self.workspace_names and hit.any():  # a bent workspace map: check the state itself
-            stop_points = self.workspace(stop)
-            for i, (region, _) in enumerate(regions):
-                mine = hit & (entry.code == i + 1)
-                ok[mine] = region.contains(stop_points[mine])
-        next_states = np.where(ok[:, None], stop, path[:, -1])
-        codes = np.where(ok, kinds[entry.code], 0).astype(np.int8)
-        grazed = np.where(hit & ~ok, entry.segment, -1)
-        return next_states, codes, np.where(ok, entry.segment, -1), grazed
+    def motion(
+        self, state: np.ndarray, target: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(K, d) the simulated substeps of one extension from ``state`` toward ``target``, ending
+        at its first terminal state, as ``extend`` runs it (not clipped or normalised); a
+        diverged motion comes back as its start alone."""
+        state = np.asarray(state, dtype=float)
+        extra = () if noise is None else (np.asarray(noise, dtype=float).reshape(1, -1),)
+        moved = np.asarray(self.controller.move(state[None], np.asarray(target, dtype=float)[None], rng, *extra)[0])
+        if not np.all(np.isfinite(moved)):
+            return state[None].copy()
+        stop = self.stop(moved[None])
+        segment = int(stop.segment[0])
+        if segment >= 0:
+            moved = np.concatenate([moved[: segment + 1], stop.next_states[:1]])
+        return moved
 
     @property
     def noise_dim(self) -> int:
@@ -430,7 +380,7 @@ class Robot(Domain):
         # Regions are tested on the motion clipped into the bounds (the slack past them is
         # clipped back below anyway): a region that crosses the border is region ∩ space, and a
         # terminal next state always classifies as the region it entered.
-        next_states, codes, _ = self.stop_at_regions(np.clip(path, self._low_free, self._high_free))
+        next_states, codes, _ = self.stop(np.clip(path, self._low_free, self._high_free))
         next_states = self.space.normalize(np.clip(next_states, self._low_free, self._high_free))
         valid = ~diverged & inside & (self.space.distance(states, next_states) >= self.min_move)
         return Transition(next_states, self.reward_of(codes), codes, valid, diverged)
@@ -450,7 +400,7 @@ class Robot(Domain):
 
     @functools.cached_property
     def _motion_limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        slack = self.BOUNDS_SLACK * self.step
+        slack = self.BOUNDS_SLACK * self.joint_step
         wrap = np.asarray(self.space.wrap)
         low, high = np.asarray(self.space.low) - slack, np.asarray(self.space.high) + slack
         return low, high, wrap, np.where(wrap, self.space.period, np.inf)
@@ -473,7 +423,7 @@ class Robot(Domain):
         return (
             f"{type(self).__name__}(start=({start}) {self.state_unit}, goal={self.goal!r}{where}, "
             f"{self.hazard_name}s=[{', '.join(map(repr, self.hazards))}]{where}, "
-            f"controller={self.controller_name!r}, step={self.step:.4g})"
+            f"controller={self.controller_name!r}, step={self.step:.4g}{self.step_unit and ' ' + self.step_unit})"
         )
 
     def with_options(self: RobotT, **overrides: Any) -> RobotT:
@@ -493,7 +443,7 @@ class Robot(Domain):
     @property
     def policy_radius(self) -> float:
         """How far from a state the closed-loop policy's candidate targets lie (state units)."""
-        return self.step
+        return self.joint_step
 
     def _record_args(self, arguments: Mapping[str, Any]) -> None:
         """Keep the constructor's arguments (call first in ``__init__`` with ``locals()``)."""
@@ -531,11 +481,17 @@ class Robot(Domain):
             "start": self.start.tolist(),
             "bounds": [list(self.space.low), list(self.space.high)],
             "wrap": list(self.space.wrap),
-            "goal": self.goal.to_dict(),
-            "hazards": [h.to_dict() for h in self.hazards],
+            **(
+                {"goal": self.goal.to_dict(), "hazards": [h.to_dict() for h in self.hazards]}
+                if isinstance(getattr(self, "goal", None), Region)
+                else {}
+            ),
             "controller": self.controller_name,
             "controller_config": self.controller.config(),
             "step": self.step,
+            "step_unit": self.step_unit,
+            "joint_step": self.joint_step,
+            "terminals": self.terminals.config(),
             "gamma": self.gamma,
             "mdp": self.mdp.name,
             "rewards": {"step": self.step_reward, "goal": self.goal_reward, self.hazard_name: self.hazard_reward},

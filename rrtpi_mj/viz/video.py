@@ -109,11 +109,9 @@ def replay_path(domain: Any, path: np.ndarray, rng: np.random.Generator | None =
     reached = 0
     ends = []
     for target in path[1:]:
-        motion = domain.controller.move(current[None], target[None], rng)[0]
-        stop = domain.stop_at_regions(motion[None])
-        segment = int(stop.segment[0])
-        if segment >= 0:
-            motion = np.concatenate([motion[: segment + 1], stop.next_states[:1]])
+        motion = domain.motion(current, target, rng)
+        if len(motion) < 2:  # the simulation diverged: the tree never held this edge
+            break
         step_dt = dt if dt is not None else KINEMATIC_EDGE_SECONDS / (len(motion) - 1)
         for k, state in enumerate(motion[1:], start=1):
             # Continue the previous state's unwrapped angle: the short way across the seam.
@@ -121,7 +119,7 @@ def replay_path(domain: Any, path: np.ndarray, rng: np.random.Generator | None =
             times.append(times[-1] + step_dt)
         reached += 1
         ends.append(len(states) - 1)
-        terminal = int(stop.codes[0])
+        terminal = int(domain.classify(motion[-1:])[0])
         if terminal:
             break
         current = space.normalize(motion[-1])

@@ -1,0 +1,391 @@
+"""MjcfArm: any MJCF arm as a robot, from a model file (or MjSpec) and a few names."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import mujoco
+import numpy as np
+
+from rrtpi_mj.controllers.base import LocalController
+from rrtpi_mj.controllers.pd import PDController
+from rrtpi_mj.domains.joints import JointGroup
+from rrtpi_mj.domains.mjcf import compile_spec, load_spec
+from rrtpi_mj.domains.robot import Robot
+from rrtpi_mj.domains.terminals import GeomTerminals, match_geoms
+from rrtpi_mj.errors import ConfigurationError, ModelError
+from rrtpi_mj.validation import finite_float
+
+__all__ = ["MjcfArm", "servo_gains"]
+
+CONTROLLERS = ("pd", "mink")
+#: the default steps: radians of joint motion (pd), metres of site motion (mink)
+PD_STEP = 0.1
+MINK_STEP = 0.02
+HORIZON = 25
+#: an extension must move the joints at least this far (radians or metres) to count
+MIN_MOVE = 1e-4
+#: the largest setpoint noise, radians: beyond a few turns every noisy extension spins the arm
+MAX_NOISE = 100.0
+#: the default servo's settling: its natural frequency is SETTLE / (horizon x timestep), so a
+#: step settles (critically damped, exp(-SETTLE) ~ 0.2 %) within one extension's horizon
+SETTLE = 6.0
+TARGET_RGBA = (0.20, 0.72, 0.30, 0.6)
+_MOVABLE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+
+
+def servo_gains(model: mujoco.MjModel, dofs: Sequence[int], horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """(kp, kv) per dof: a critically damped servo on the dof's own inertia at qpos0 that settles
+    within ``horizon`` steps (natural frequency ``SETTLE / (horizon * timestep)``).
+
+    The inertia is the diagonal of the joint-space mass matrix at the model's qpos0 (armature
+    included); it changes with the pose, so the servo is only about critically damped elsewhere.
+    """
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    inertia = np.maximum(np.diag(full)[list(dofs)], 1e-9)
+    omega = SETTLE / (horizon * float(model.opt.timestep))
+    return inertia * omega**2, 2.0 * inertia * omega
+
+
+class MjcfArm(Robot):
+    """Any MuJoCo arm: plan over a joint group to bring a site into a goal ball, hazards from geoms.
+
+    The planning state is the positions of ``joints`` (hinges without limits wrap on
+    [-pi, pi); limited joints keep to their range); every other joint is held at ``hold``.
+    A state is terminal when any of the robot's geoms touches a ``hazards`` geom (HAZARD) or
+    when ``site`` lies within ``target_radius`` of ``target`` (GOAL), as MuJoCo's collision
+    detection finds it on every physics substep (``rrtpi_mj.domains.terminals.GeomTerminals``).
+
+    The physics model is the given one with: a position servo on every planned and held
+    hinge/slide joint (its own ``<position>`` actuators when it has one on every planned joint
+    and no gains are given; else all actuators are replaced by servos with gains ``kp``, ``kv``,
+    by default critically damped on each joint's inertia to settle within one extension),
+    gravity compensation on every body (``gravcomp``: the servos then track exactly), the
+    implicitfast integrator, and a visual-only sphere showing the target.
+
+    Args:
+        model: an MJCF file path, or a ``mujoco.MjSpec`` (copied, never modified).
+        joints: the joints to plan over, in order (names, or one comma-separated string).
+        site: the site that must reach the goal (e.g. a gripper's pinch site).
+        hazards: hazard geoms: names, prefixes or globs (e.g. ``["table", "shelf_"]``).
+        target: (x, y, z) the goal ball's centre, metres. Give this and ``target_radius``,
+            or ``goal_geom``.
+        target_radius: the goal ball's radius, metres.
+        goal_geom: a sphere geom of the model whose ball is the goal (instead of target).
+        start: the start joint positions (default: the model's qpos0 for those joints).
+        hold: {joint: position} for joints that are not planned (default: their qpos0).
+        controller: "pd" (joint-space PD servo toward the point ``step`` radians along the
+            direction of the sample), "mink" (mink differential IK moves the site at most
+            ``step`` metres toward the sample's site position, fingers and other held joints
+            frozen; the PD servo tracks the IK solution), or a LocalController instance.
+        step: the controller's step: radians (pd, default 0.1) or metres (mink, default 0.02).
+        noise_std: Gaussian noise on the servo setpoints per extension, radians (default 0).
+        horizon: physics steps per extension (default 25).
+        kp, kv: servo gains, one number for every joint or one per planned joint.
+        robot_geoms: the robot's collision geoms (default: every colliding geom on a body a
+            planned joint moves).
+        gravcomp: compensate gravity on every body (default True), so that the servos track
+            their setpoints exactly under gravity.
+        gamma, step_reward, goal_reward, hazard_reward: override the MDP's.
+        mdp: the reward model, "paper" or "control" (see ``rrtpi_mj.mdp``).
+
+    Raises:
+        ModelError: the model lacks a named joint, site or geom (the message names it and
+            lists what the model has), or does not load or compile.
+        ConfigurationError: any other invalid argument, with what to change.
+    """
+
+    name = "mjcf"
+    summary = "any MJCF arm: plan over named joints to bring a site to a target, hazards from its geoms"
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {"default": {}}
+    PRESET_HELP: ClassVar[Mapping[str, str]] = {"default": "the model and names given (--model, --joints, ...)"}
+    DEFAULT_PRESET = "default"
+    CONTROLLERS = CONTROLLERS
+    CONTROLLER_HELP: ClassVar[Mapping[str, str]] = {
+        "pd": "joint-space PD servo in MuJoCo physics (step in radians, default 0.1)",
+        "mink": "mink differential IK on the site, tracked by the PD servo (step in metres, default 0.02)",
+    }
+    hazard_name = "obstacle"
+    state_unit = "rad"
+    camera = ""  # the model's first camera, else MuJoCo's free camera (set per instance)
+
+    def __init__(
+        self,
+        model: str | os.PathLike[str] | mujoco.MjSpec | None = None,
+        joints: Sequence[str] | str = (),
+        site: str | None = None,
+        hazards: Sequence[str] | str = (),
+        target: Sequence[float] | None = None,
+        target_radius: float | None = None,
+        *,
+        goal_geom: str | None = None,
+        start: Sequence[float] | None = None,
+        hold: Mapping[str, float] | None = None,
+        controller: str | LocalController = "pd",
+        step: float | None = None,
+        noise_std: float | None = None,
+        horizon: int | None = None,
+        kp: float | Sequence[float] | None = None,
+        kv: float | Sequence[float] | None = None,
+        robot_geoms: Sequence[str] | None = None,
+        gravcomp: bool = True,
+        gamma: float | None = None,
+        step_reward: float | None = None,
+        goal_reward: float | None = None,
+        hazard_reward: float | None = None,
+        mdp: str = "paper",
+    ) -> None:
+        self._record_args(locals())
+        self._set_mdp(mdp, gamma, step_reward, goal_reward, hazard_reward)
+        spec, where = self._load(model)
+        if isinstance(hazards, str):
+            hazards = [h.strip() for h in hazards.split(",") if h.strip()]
+        if site is None or not str(site).strip():
+            raise ConfigurationError("name the site that must reach the goal (site=...)")
+        self.site = str(site)
+        plain = compile_spec(spec.copy(), where)
+        self.joints = JointGroup.from_model(plain, joints, where=where)
+        self._args["joints"] = list(self.joints.names)
+        self._args["hazards"] = list(hazards)
+        self.space = self.joints.space
+        self.state_names = self.joints.names
+        self.state_unit = self.joints.unit
+        self.qpos_adr = self.joints.qpos_adr
+        self.target, self.target_radius = self._goal(plain, target, target_radius, goal_geom, where)
+        hold_qpos = self._hold(plain, hold)
+        self.horizon = self._checked_horizon(horizon, HORIZON)
+        self.model = self._build(spec, plain, kp, kv, bool(gravcomp), where)
+        self.hold_qpos = hold_qpos
+        self.terminals = GeomTerminals(
+            self._spec,
+            self.joints,
+            hazards=list(hazards),
+            site=self.site,
+            target=self.target,
+            target_radius=self.target_radius,
+            hold=hold_qpos,
+            robot_geoms=robot_geoms,
+            where=where,
+        )
+        del self._spec  # an MjSpec does not pickle; the terminals keep their compiled twin
+        self.hazards = self.terminals.hazard_geoms
+        cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
+        self.camera = cameras[0] if cameras else ""
+        self.start = self._check_start(plain.qpos0[self.qpos_adr] if start is None else start)
+        self.controller, self.controller_name = self._make_controller(controller, step, noise_std)
+        self.step = self.controller.step
+        self.step_unit = "m" if self.controller_name == "mink" else self.joints.unit
+        self.joint_step = PD_STEP if self.controller_name == "mink" else self.step
+        self.min_move = MIN_MOVE
+
+    # -- construction ---------------------------------------------------------------------------
+
+    def _load(self, model: Any) -> tuple[mujoco.MjSpec, str]:
+        if isinstance(model, mujoco.MjSpec):
+            return model.copy(), "the given MjSpec"
+        if model is None:
+            raise ConfigurationError("give the arm's model: an MJCF file path or a mujoco.MjSpec (model=...)")
+        path = Path(model).expanduser()
+        self._args["model"] = str(path.resolve()) if path.exists() else str(model)
+        return load_spec(path), f"MJCF model {str(model)!r}"
+
+    def _goal(
+        self, model: mujoco.MjModel, target: Any, radius: Any, goal_geom: str | None, where: str
+    ) -> tuple[np.ndarray, float]:
+        if goal_geom is not None:
+            if target is not None or radius is not None:
+                raise ConfigurationError("give either target and target_radius, or goal_geom, not both")
+            gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, goal_geom)
+            if gid < 0:
+                match_geoms(model, [goal_geom], "goal_geom")  # raises, listing the geoms
+            if int(model.geom_type[gid]) != int(mujoco.mjtGeom.mjGEOM_SPHERE) or model.geom_bodyid[gid] != 0:
+                raise ModelError(f"{where}: goal_geom {goal_geom!r} must be a sphere geom of the world body")
+            data = mujoco.MjData(model)
+            mujoco.mj_kinematics(model, data)
+            return data.geom_xpos[gid].copy(), float(model.geom_size[gid, 0])
+        if target is None or radius is None:
+            raise ConfigurationError("give the goal: target=(x, y, z) and target_radius=r in metres, or goal_geom")
+        try:
+            centre = np.asarray(target, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ConfigurationError(f"target must be three numbers (x, y, z), got {target!r}") from None
+        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
+            raise ConfigurationError(f"target must be three finite numbers (x, y, z), got {target!r}")
+        r = finite_float(radius, "target_radius")
+        if r <= 0:
+            raise ConfigurationError(f"target_radius must be a positive number of metres, got {radius!r}")
+        self._args["target"] = centre.tolist()
+        return centre, r
+
+    def _hold(self, model: mujoco.MjModel, hold: Mapping[str, float] | None) -> np.ndarray:
+        qpos = model.qpos0.copy()
+        for name, value in dict(hold or {}).items():
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid < 0:
+                raise ModelError(f"hold names joint {name!r}, which the model does not have")
+            if name in self.joints.names:
+                raise ConfigurationError(f"joint {name!r} is planned; hold only joints that are not")
+            if int(model.jnt_type[jid]) not in _MOVABLE:
+                raise ConfigurationError(f"hold takes hinge and slide joints; {name!r} is neither")
+            qpos[model.jnt_qposadr[jid]] = finite_float(value, f"hold[{name!r}]")
+        return qpos
+
+    def _build(
+        self, spec: mujoco.MjSpec, plain: mujoco.MjModel, kp: Any, kv: Any, gravcomp: bool, where: str
+    ) -> mujoco.MjModel:
+        """The physics model: servos, gravity compensation, implicitfast, the target drawn."""
+        own = self._own_servos(plain)
+        if own is None or kp is not None or kv is not None:
+            servoed = [
+                j
+                for j in range(plain.njnt)
+                if int(plain.jnt_type[j]) in _MOVABLE and plain.joint(j).name
+            ]
+            planned = set(self.joints.joint_ids.tolist())
+            default_kp, default_kv = servo_gains(plain, [int(plain.jnt_dofadr[j]) for j in servoed], self.horizon)
+            gains_kp = self._gains(kp, default_kp, servoed, planned, "kp")
+            gains_kv = self._gains(kv, default_kv, servoed, planned, "kv")
+            for actuator in list(spec.actuators):
+                spec.delete(actuator)
+            for j, p, v in zip(servoed, gains_kp, gains_kv, strict=True):
+                servo = spec.add_actuator()
+                servo.name = f"{plain.joint(j).name}_servo"
+                servo.target = plain.joint(j).name
+                servo.trntype = mujoco.mjtTrn.mjTRN_JOINT
+                servo.set_to_position(kp=float(p), kv=float(v))
+                servo.gear = [1.0, 0, 0, 0, 0, 0]
+                servo.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+                servo.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        if gravcomp:
+            for body in spec.bodies:
+                if body.name != "world":
+                    body.gravcomp = 1.0
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        marker = spec.worldbody.add_geom()
+        marker.name = _unique(spec, "rrtpi_target")
+        marker.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        marker.pos = self.target.tolist()
+        marker.size = [self.target_radius, 0, 0]
+        marker.rgba = list(TARGET_RGBA)
+        marker.contype = 0
+        marker.conaffinity = 0
+        self._spec = spec
+        model = compile_spec(spec, where)
+        if own is not None and kp is None and kv is None:
+            self._actuators = own
+        else:
+            self._actuators = np.array(
+                [next(i for i in range(model.nu) if model.actuator_trnid[i, 0] == j) for j in self.joints.joint_ids]
+            )
+        return model
+
+    def _own_servos(self, model: mujoco.MjModel) -> np.ndarray | None:
+        """The model's own position servo on each planned joint, or None if one lacks one."""
+        out = []
+        for j in self.joints.joint_ids:
+            found = [
+                i
+                for i in range(model.nu)
+                if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT
+                and model.actuator_trnid[i, 0] == j
+                and model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
+                and model.actuator_gainprm[i, 0] > 0
+                and model.actuator_biasprm[i, 1] < 0
+                and model.actuator_gear[i, 0] == 1.0
+            ]
+            if not found:
+                return None
+            out.append(found[0])
+        return np.asarray(out)
+
+    @staticmethod
+    def _gains(value: Any, default: np.ndarray, servoed: list[int], planned: set[int], name: str) -> np.ndarray:
+        if value is None:
+            return default
+        arr = np.atleast_1d(np.asarray(value, dtype=float))
+        n_planned = sum(j in planned for j in servoed)
+        if arr.shape == (1,):
+            out = np.full(len(servoed), float(arr[0]))
+        elif arr.shape == (n_planned,):
+            it = iter(arr.tolist())
+            out = np.array([next(it) if j in planned else d for j, d in zip(servoed, default, strict=True)])
+        else:
+            raise ConfigurationError(f"{name} must be one number or one per planned joint ({n_planned}), got {value!r}")
+        if not np.all(np.isfinite(out)) or np.any(out <= 0):
+            raise ConfigurationError(f"{name} must be positive and finite, got {value!r}")
+        return out
+
+    def _make_controller(
+        self, controller: Any, step: float | None, noise_std: float | None
+    ) -> tuple[LocalController, str]:
+        given = self._passed_controller(controller, step, noise_std, None)
+        if given is not None:
+            return given, type(given).__name__
+        half = np.where(self.space.wrap, self.space.period / 2, np.asarray(self.space.high) - self.space.low)
+        diameter = float(np.linalg.norm(half))
+        unit = f" {self.joints.unit}"
+        if controller == "pd":
+            step = self._checked_step(step, PD_STEP, smallest=2 * MIN_MOVE, largest=diameter, unit=unit)
+        else:
+            step = self._checked_step(step, MINK_STEP, smallest=1e-6, largest=100.0, unit=" m")
+        noise = self._checked_noise(noise_std, MAX_NOISE, "beyond a few turns every noisy extension spins the arm")
+        servo_step = step if controller == "pd" else PD_STEP
+        pd = PDController(
+            self.model,
+            self.space,
+            servo_step,
+            self.qpos_adr,
+            horizon=self.horizon,
+            noise_std=noise if controller == "pd" else 0.0,
+            actuators=self._actuators,
+            hold_qpos=self.hold_qpos,
+        )
+        if controller == "pd":
+            return pd, "pd"
+        from rrtpi_mj.controllers.mink_ik import MinkIKController  # imports mink: only when used
+
+        return MinkIKController(self.model, self.site, "site", pd, step, noise_std=noise), "mink"
+
+    # -- kinematics (MuJoCo's own) ------------------------------------------------------------
+
+    def site_positions(self, states: np.ndarray) -> np.ndarray:
+        """(N, 3) the goal site's world position at planning states (N, d), metres."""
+        return self.terminals.site_positions(states)
+
+    def qpos(self, states: np.ndarray) -> np.ndarray:
+        return self.joints.qpos(states, self.hold_qpos)
+
+    def __repr__(self) -> str:
+        start = ", ".join(f"{x:.4g}" for x in self.start)
+        target = ", ".join(f"{x:.4g}" for x in self.target)
+        return (
+            f"{type(self).__name__}(joints={list(self.joints.names)}, start=({start}) {self.state_unit}, "
+            f"site={self.site!r}, target=({target}) m, target_radius={self.target_radius:.4g} m, "
+            f"{len(self.hazards)} hazard geoms, controller={self.controller_name!r}, "
+            f"step={self.step:.4g} {self.step_unit})"
+        )
+
+    def config(self) -> dict[str, Any]:
+        return {
+            **self.base_config(),
+            "joints": list(self.joints.names),
+            "site": self.site,
+            "target": self.target.tolist(),
+            "target_radius": self.target_radius,
+            "hazard_geoms": list(self.hazards),
+            "robot_geoms": list(self.terminals.robot_geoms),
+        }
+
+
+def _unique(spec: mujoco.MjSpec, name: str) -> str:
+    taken = {g.name for g in spec.geoms}
+    out, k = name, 1
+    while out in taken:
+        out, k = f"{name}_{k}", k + 1
+    return out
