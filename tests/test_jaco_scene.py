@@ -146,6 +146,9 @@ def test_compiles_from_spec_and_string_with_the_named_parts(preset):
     spec_model = mujoco.MjSpec.from_string(scene.xml, assets=scene.assets).compile()
     model = mujoco.MjModel.from_xml_string(scene.xml, scene.assets)
     assert spec_model.nq == model.nq == 9 and spec_model.ngeom == model.ngeom
+    for compiled in (spec_model, model):  # the same names either way
+        assert [compiled.joint(i).name for i in range(compiled.njnt)] == [*scene.arm_joints, *scene.finger_joints]
+        assert compiled.site(scene.site).id >= 0 and all(compiled.geom(h).id >= 0 for h in scene.hazards)
     assert scene.arm_joints == tuple(f"jaco_arm/joint_{i}" for i in range(1, 7))
     assert scene.finger_joints == tuple(f"jaco_arm/jaco_hand/finger_{i}" for i in range(1, 4))
     assert scene.site == "jaco_arm/jaco_hand/pinchsite"

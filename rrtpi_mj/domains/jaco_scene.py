@@ -39,15 +39,27 @@ Notes:
 
     - ``"shelf"``: target (0.55, 0.0, 1.305), 0.055 m above the middle board's top surface (1.25), in
       the upper compartment. The straight joint-space line from the start to collision-free IK
-      solutions drives the hand through the top board; a plan must bring the hand round in front.
+      solutions sweeps the hand down through the top board; a plan must lower the hand in front of
+      the shelf before reaching in.
     - ``"under"``: target (0.55, 0.0, 1.175), 0.055 m below the middle board's lower surface (1.23),
       in the lower compartment: the hand comes in beneath the board.
 
-    Cost per joint state of collision checking (one core of this machine, 20000 random arm states,
-    ``scripts`` not included; measured by the snippet in tests/test_jaco_scene.py's docstring):
-    see the report; (a) qpos + mj_kinematics + mj_collision on the detection copy: TIMING_A us;
-    (b) mj_kinematics + mj_geomDistance over every arm-geom x hazard-geom pair, distmax 0.05:
-    TIMING_B us.
+    Verified in tests/test_jaco_scene.py with MuJoCo's collision code on a detection copy (only arm/hand
+    geoms vs hazards collide, mjDSBL_FILTERPARENT set): the start touches no hazard (mj_collision, and
+    mj_geomDistance > 0; the moving geoms' clearance is 0.147 m, ring_1 above the table top); mink
+    position-only IK from 8 seeds finds 5 ("shelf") and 3 ("under") collision-free poses with the site
+    within target_radius of the target (all within 0.004 m); for "shelf" the wrap-aware straight
+    line from the start to each is blocked at 27 to 85 of 200 points (the top board; some also the
+    middle board or a post). For "under" the straight lines are blocked too (69 to 85 of 200), by the
+    middle and top boards.
+
+    Collision cost per arm state, 20000 uniform random arm states (28.8 % of them touch a hazard),
+    fingers held, one core of a 2-core Intel Xeon, MuJoCo 4.1.0, on the detection copy:
+    (a) qpos + mj_kinematics + mj_collision: 10.1 us with native CCD, 16.6 us with libccd (the Jaco's
+    own ``nativeccd="disable"``), with identical verdicts; (b) mj_kinematics + mj_geomDistance over all
+    20 x 10 = 200 arm-geom x hazard-geom pairs, distmax 0.05: 83 us (native CCD), same verdicts as (a).
+    mj_geomDistance is wrong with libccd here (ring_1 to the table top: -0.030 m instead of +0.146 m),
+    so a detection copy that measures distances must clear mjDSBL_NATIVECCD.
 """
 
 from __future__ import annotations
