@@ -5,13 +5,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from typing import Any
+
 import numpy as np
 
 from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.validation import positive_int
 
-__all__ = ["PDF_KINDS", "ParticlePdf", "silverman_bandwidth"]
+__all__ = ["PDF_KINDS", "GoalBiased", "ParticlePdf", "silverman_bandwidth"]
 
 #: How a sample of g is drawn from the resampled particles:
 #: "regularized": a particle plus a Gaussian kernel offset (the regularised particle filter;
@@ -173,6 +175,39 @@ class ParticlePdf:
             return picked
         assert self.space is not None
         return fold(self.space, picked + rng.standard_normal(picked.shape) * self.bandwidth)
+
+
+class GoalBiased:
+    """The mixture g' = (1 - bias) g + bias * (uniform over given goal states), as a sampler.
+
+    What planners call goal biasing (OMPL's goal bias on a sampleable goal): a small fraction
+    of the tree's samples are goal states, so that a tree in a space where the goal is a thin
+    set (an arm's site in a small ball, in 6-D) reaches it at all. Each draw takes ``n``
+    samples of g, one uniform number per sample and one goal index per sample, from ``rng``:
+    the i-th sample depends on the draws before it only, as ConstructRRST needs.
+
+    Args:
+        sample: the base sampler of g, ``sample(n, rng) -> (n, d)``.
+        goals: (G, d) goal states, G >= 1.
+        bias: the fraction of goal samples, in [0, 1).
+    """
+
+    def __init__(self, sample: Any, goals: np.ndarray, bias: float) -> None:
+        goals = np.asarray(goals, dtype=float)
+        if goals.ndim != 2 or len(goals) == 0:
+            raise ConfigurationError(f"goal states must be a non-empty (G, d) array, got shape {goals.shape}")
+        if not 0 <= bias < 1:
+            raise ConfigurationError(f"goal_bias must lie in [0, 1), got {bias!r}")
+        self._sample = sample
+        self.goals = goals
+        self.bias = float(bias)
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        out = np.array(self._sample(n, rng), dtype=float)
+        pick = rng.uniform(size=n) < self.bias
+        index = rng.integers(len(self.goals), size=n)
+        out[pick] = self.goals[index[pick]]
+        return out
 
 
 def fold(space: StateSpace, states: np.ndarray) -> np.ndarray:

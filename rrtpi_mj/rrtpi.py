@@ -13,7 +13,7 @@ from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import Experience, ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.mdp import PAPER
-from rrtpi_mj.particles import PDF_KINDS, ParticlePdf
+from rrtpi_mj.particles import PDF_KINDS, GoalBiased, ParticlePdf
 from rrtpi_mj.plan import Plan, plan_tree
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
 from rrtpi_mj.rewire import check_rewire_factor
@@ -310,6 +310,10 @@ class RRTPI:
             radius and rewires its neighbours through itself, every connection simulated by
             the local controller (see ``construct_rrst`` and ``rrtpi_mj.rewire``).
         rewire_factor: RRST*'s gamma_rrt as a multiple of the RRT* bound, > 1.
+        goal_bias: the fraction of each tree's samples drawn from the domain's goal states
+            (``domain.goal_states()``) instead of g: goal biasing, as arm planners do when the
+            goal is a thin set (default the domain's ``goal_bias``: 0 for the puddle world and
+            the reacher, as in the paper; 0.05 for MJCF arms). See ``particles.GoalBiased``.
 
     Raises:
         ConfigurationError: on invalid arguments.
@@ -337,6 +341,7 @@ class RRTPI:
         rewire: bool = False,
         rewire_factor: float = 1.1,
         pdf: str = "regularized",
+        goal_bias: float | None = None,
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
@@ -395,6 +400,16 @@ class RRTPI:
         if pdf not in PDF_KINDS:
             raise ConfigurationError(f"pdf must be one of {PDF_KINDS}, got {pdf!r}")
         self.pdf = pdf
+        bias_value = domain.goal_bias if goal_bias is None else goal_bias
+        self.goal_bias = finite_float(bias_value, "goal_bias")
+        if not 0 <= self.goal_bias < 1:
+            raise ConfigurationError(f"goal_bias must lie in [0, 1), got {bias_value!r}")
+        self._goals = domain.goal_states() if self.goal_bias > 0 else None
+        if self.goal_bias > 0 and (self._goals is None or len(self._goals) == 0):
+            raise ConfigurationError(
+                f"goal_bias {self.goal_bias:g} needs goal states, and {type(domain).__name__} has none; "
+                "use goal_bias=0"
+            )
 
     def config(self) -> dict[str, Any]:
         """The run's settings, JSON-able."""
@@ -417,6 +432,7 @@ class RRTPI:
             "rewire": self.rewire,
             "rewire_factor": self.rewire_factor,
             "pdf": self.pdf,
+            "goal_bias": self.goal_bias,
             "domain": self.domain.config(),
         }
 
@@ -526,9 +542,10 @@ class RRTPI:
                 if callback is not None:
                     callback(Progress(it, iterations, "rrst", done, total))
 
+            sample = pdf.sample if self._goals is None else GoalBiased(pdf.sample, self._goals, self.goal_bias).sample
             tree, stats = construct_rrst(
                 self.domain,
-                pdf.sample,
+                sample,
                 self.samples,
                 np.random.default_rng(tree_seq),
                 terminal_nearest=self.terminal_nearest,

@@ -143,48 +143,74 @@ def test_pd_servo_settles_over_random_poses(reachers):
     assert along.max() < 0.1 * 1.01
 
 
+def _link_clearance(states: np.ndarray, centre, radius: float) -> np.ndarray:
+    """The test's own planar truth: the smallest distance between an obstacle disc and the arm's
+    geoms (suite reacher.xml: capsule 'arm' 0 -> 0.12, capsule 'hand' 0 -> 0.1 from the elbow,
+    sphere 'finger' at 0.12 from the elbow, all of radius 0.01), negative where they overlap."""
+    q = np.asarray(states, dtype=float)
+    u1 = np.column_stack([np.cos(q[:, 0]), np.sin(q[:, 0])])
+    u2 = np.column_stack([np.cos(q[:, 0] + q[:, 1]), np.sin(q[:, 0] + q[:, 1])])
+    elbow = 0.12 * u1
+    c = np.asarray(centre, dtype=float)
+
+    def seg(a, b):
+        ab = b - a
+        t = np.clip(np.einsum("nd,nd->n", c - a, ab) / np.einsum("nd,nd->n", ab, ab), 0, 1)
+        return np.linalg.norm(c - (a + t[:, None] * ab), axis=1)
+
+    arm = seg(np.zeros_like(elbow), elbow)
+    hand = seg(elbow, elbow + 0.1 * u2)
+    finger = np.linalg.norm(c - (elbow + 0.12 * u2), axis=1)
+    return np.minimum(np.minimum(arm, hand), finger) - 0.01 - radius
+
+
 def test_classify_against_geometry(reachers):
+    """Every link counts: a state is an obstacle state when any of the arm's geoms overlaps it."""
     world = reachers["pd"]
     rng = np.random.default_rng(3)
     states = world.space.sample_uniform(5000, rng)
     tips = world.workspace(states)
     in_target = np.hypot(*(tips - [-0.15, 0.10]).T) < 0.05
-    in_obstacle = np.hypot(*(tips - [0.06, 0.19]).T) < 0.04
-    expected = np.where(in_target, Terminal.GOAL, np.where(in_obstacle, Terminal.HAZARD, Terminal.NONE))
-    np.testing.assert_array_equal(world.classify(states), expected)
+    clearance = _link_clearance(states, (0.06, 0.19), 0.04)
+    in_obstacle = clearance < 0
+    expected = np.where(in_obstacle, Terminal.HAZARD, np.where(in_target, Terminal.GOAL, Terminal.NONE))
+    decided = np.abs(clearance) > 1e-6
+    np.testing.assert_array_equal(world.classify(states)[decided], expected[decided])
     assert in_target.any() and in_obstacle.any()
+    tip_only = np.hypot(*(tips - [0.06, 0.19]).T) < 0.04
+    assert (in_obstacle & ~tip_only).sum() > 10, "states where a link, not the fingertip, is in the obstacle"
 
 
-def test_presets_block_the_straight_joint_path():
-    for name, radius in (("easy", 0.05), ("hard", 0.015)):
-        world = Reacher.preset(name)
-        assert world.target_radius == radius and len(world.hazards) == 1
-        assert world.classify(world.start[None])[0] == Terminal.NONE
-        solutions = two_link_ik(world.target)
-        nearer = min(solutions, key=lambda q: float(world.space.distance(world.start, q)))
-        diff = world.space.difference(world.start, nearer)
-        line = world.start + np.linspace(0, 1, 2001)[:, None] * diff
-        codes = world.classify(line)
-        assert world.classify(nearer[None])[0] == Terminal.GOAL
-        first_terminal = codes[np.argmax(codes != 0)]
-        assert first_terminal == Terminal.HAZARD, f"{name}: the straight path must hit the obstacle first"
-
-
-def test_obstacle_ends_the_motion_where_the_fingertip_enters(reachers):
+def test_the_fingertip_site_is_the_finger_body_by_mujoco_kinematics(reachers):
     world = reachers["pd"]
-    # From the start, swing the shoulder up: the fingertip sweeps into the obstacle.
+    model = world.model
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(5)
+    for q in world.space.sample_uniform(5, rng):
+        data.qpos[world.qpos_adr] = q
+        mujoco.mj_kinematics(model, data)
+        np.testing.assert_allclose(world.workspace(q[None])[0], data.xpos[model.body("finger").id][:2], atol=1e-12)
+        np.testing.assert_allclose(data.site_xpos[model.site("fingertip").id], data.xpos[model.body("finger").id])
+
+
+def test_obstacle_ends_the_motion_at_the_first_substep_a_link_touches(reachers):
+    world = reachers["pd"]
+    # From the start, swing the shoulder up: the arm sweeps into the obstacle.
     start = np.array([[0.3, 0.4]])
-    tip = world.workspace(start)[0]
-    assert np.hypot(*(tip - [0.06, 0.19])) > 0.04
+    assert _link_clearance(start, (0.06, 0.19), 0.04)[0] > 0
     rng = np.random.default_rng(0)
     state = start
     for _ in range(30):
+        motion = world.motion(state[0], state[0] + [0.1, 0.0], np.random.default_rng(0))
         out = world.extend(state, state + [[0.1, 0.0]], rng)
         if out.terminal[0]:
             break
         state = out.next_states
     assert out.terminal[0] == Terminal.HAZARD and out.rewards[0] == -30.0
-    assert np.hypot(*(world.workspace(out.next_states)[0] - [0.06, 0.19])) < 0.04
+    assert _link_clearance(out.next_states, (0.06, 0.19), 0.04)[0] < 0
+    # The motion stops at its first substep in contact: every substep before it is clear.
+    np.testing.assert_allclose(motion[-1], out.next_states[0])
+    assert np.all(_link_clearance(motion[:-1], (0.06, 0.19), 0.04) > -1e-9)
     assert world.classify(out.next_states)[0] == Terminal.HAZARD
 
 
@@ -331,24 +357,6 @@ def test_registry_and_unknown_preset():
         robot_class("walker")
     with pytest.raises(ConfigurationError, match="unknown Reacher option"):
         Reacher.preset("easy", puddles=[])
-
-
-def test_a_chord_that_only_grazes_is_no_entry_and_the_search_goes_on():
-    """Substeps far apart: the chord between two fingertip points cuts a small obstacle that
-    the arm's real (arc) motion misses; the motion must go on and end in the target."""
-    world = Reacher(start=(0.0, 0.0), target=(-0.17, 0.17), target_radius=0.03, obstacles=[Disc((0.12, 0.12), 0.02)])
-    sweep = np.linspace(math.pi / 2, math.pi, 21)
-    path = np.array([[0.0, 0.0], *([a, 0.0] for a in sweep)])
-    tips = world.workspace(path)
-    # The first chord, (0.24, 0) -> (0, 0.24), passes through the obstacle's centre...
-    assert Disc((0.12, 0.12), 0.02).segment_interval(tips[:1], tips[1:2])[0][0] < 0.5
-    # ...but the arm at any angle between keeps its fingertip 0.24 from the shoulder.
-    stop = world.stop_at_regions(path[None])
-    assert stop.codes[0] == Terminal.GOAL
-    assert stop.segment[0] >= 1
-    assert np.hypot(*(world.workspace(stop.next_states[0]) - [-0.17, 0.17])) < 0.03
-    # Without the graze rule the same path would have ended in the obstacle.
-    assert world.classify(np.array([[math.pi / 4, 0.0]]))[0] == Terminal.NONE
 
 
 def test_diverging_extensions_are_invalid_and_never_leave_the_space():

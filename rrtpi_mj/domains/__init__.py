@@ -21,6 +21,8 @@ __all__ = [
     "Capsule",
     "Disc",
     "Domain",
+    "Jaco",
+    "MjcfArm",
     "ROBOTS",
     "PuddleWorld",
     "Reacher",
@@ -36,6 +38,8 @@ __all__ = [
 ROBOTS: dict[str, tuple[str, str]] = {
     "puddle": ("rrtpi_mj.domains.puddle", "PuddleWorld"),
     "reacher": ("rrtpi_mj.domains.reacher", "Reacher"),
+    "jaco": ("rrtpi_mj.domains.jaco", "Jaco"),
+    "mjcf": ("rrtpi_mj.domains.arm", "MjcfArm"),
 }
 _LAZY = {cls: module for module, cls in ROBOTS.values()} | {"Robot": "rrtpi_mj.domains.robot"}
 

@@ -34,17 +34,26 @@ MAX_NOISE = 100.0
 #: step settles (critically damped, exp(-SETTLE) ~ 0.2 %) within one extension's horizon
 SETTLE = 6.0
 TARGET_RGBA = (0.20, 0.72, 0.30, 0.6)
+#: goal biasing for arms: the fraction of tree samples drawn from goal states found by IK
+GOAL_BIAS = 0.05
+#: how many goal states ``goal_states`` finds (by IK from random joint states), and its seed
+GOAL_POOL = 64
+GOAL_POOL_SEED = 20261216
 _MOVABLE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
 
-def servo_gains(model: mujoco.MjModel, dofs: Sequence[int], horizon: int) -> tuple[np.ndarray, np.ndarray]:
-    """(kp, kv) per dof: a critically damped servo on the dof's own inertia at qpos0 that settles
-    within ``horizon`` steps (natural frequency ``SETTLE / (horizon * timestep)``).
+def servo_gains(
+    model: mujoco.MjModel, dofs: Sequence[int], horizon: int, qpos: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(kp, kv) per dof: a critically damped servo on the dof's own inertia at ``qpos`` (default
+    qpos0) that settles within ``horizon`` steps (natural frequency ``SETTLE / (horizon * timestep)``).
 
-    The inertia is the diagonal of the joint-space mass matrix at the model's qpos0 (armature
-    included); it changes with the pose, so the servo is only about critically damped elsewhere.
+    The inertia is the diagonal of the joint-space mass matrix (armature included); it changes
+    with the pose, so the servo is only about critically damped elsewhere.
     """
     data = mujoco.MjData(model)
+    if qpos is not None:
+        data.qpos[:] = qpos
     mujoco.mj_forward(model, data)
     full = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, full)
@@ -114,6 +123,7 @@ class MjcfArm(Robot):
     hazard_name = "obstacle"
     state_unit = "rad"
     camera = ""  # the model's first camera, else MuJoCo's free camera (set per instance)
+    goal_bias = GOAL_BIAS
 
     def __init__(
         self,
@@ -160,7 +170,11 @@ class MjcfArm(Robot):
         self.target, self.target_radius = self._goal(plain, target, target_radius, goal_geom, where)
         hold_qpos = self._hold(plain, hold)
         self.horizon = self._checked_horizon(horizon, HORIZON)
-        self.model = self._build(spec, plain, kp, kv, bool(gravcomp), where)
+        pose = hold_qpos.copy()  # where the default servo gains are taken: the start pose
+        given = _floats(start)
+        if given is not None and given.shape == (self.joints.dim,):
+            pose[self.qpos_adr] = given
+        self.model = self._build(spec, plain, kp, kv, bool(gravcomp), pose, where)
         self.hold_qpos = hold_qpos
         self.terminals = GeomTerminals(
             self._spec,
@@ -237,7 +251,14 @@ class MjcfArm(Robot):
         return qpos
 
     def _build(
-        self, spec: mujoco.MjSpec, plain: mujoco.MjModel, kp: Any, kv: Any, gravcomp: bool, where: str
+        self,
+        spec: mujoco.MjSpec,
+        plain: mujoco.MjModel,
+        kp: Any,
+        kv: Any,
+        gravcomp: bool,
+        pose: np.ndarray,
+        where: str,
     ) -> mujoco.MjModel:
         """The physics model: servos, gravity compensation, implicitfast, the target drawn."""
         own = self._own_servos(plain)
@@ -248,7 +269,8 @@ class MjcfArm(Robot):
                 if int(plain.jnt_type[j]) in _MOVABLE and plain.joint(j).name
             ]
             planned = set(self.joints.joint_ids.tolist())
-            default_kp, default_kv = servo_gains(plain, [int(plain.jnt_dofadr[j]) for j in servoed], self.horizon)
+            dofs = [int(plain.jnt_dofadr[j]) for j in servoed]
+            default_kp, default_kv = servo_gains(plain, dofs, self.horizon, pose)
             gains_kp = self._gains(kp, default_kp, servoed, planned, "kp")
             gains_kv = self._gains(kv, default_kv, servoed, planned, "kv")
             for actuator in list(spec.actuators):
@@ -352,6 +374,44 @@ class MjcfArm(Robot):
 
         return MinkIKController(self.model, self.site, "site", pd, step, noise_std=noise), "mink"
 
+    # -- goal states -----------------------------------------------------------------------------
+
+    def goal_states(self) -> np.ndarray | None:
+        """(G, d) collision-free joint states with the site in the goal ball (G <= GOAL_POOL), for
+        goal-biased sampling; None if IK finds none.
+
+        Found once and kept: mink position-only IK on the site (held joints frozen, joint limits
+        respected) from random joint states toward random points of the inner half of the goal
+        ball, drawn from a generator seeded with GOAL_POOL_SEED, so every run of this robot
+        uses the same set; each solution is checked by the terminal detector (GOAL, not HAZARD).
+        """
+        pool = self.__dict__.get("_goal_pool")
+        if pool is None:
+            pool = self._find_goal_states(GOAL_POOL, np.random.default_rng(GOAL_POOL_SEED))
+            self.__dict__["_goal_pool"] = pool
+        return None if len(pool) == 0 else pool.copy()
+
+    def _find_goal_states(self, n: int, rng: np.random.Generator, tries: int = 40) -> np.ndarray:
+        from rrtpi_mj.controllers.mink_ik import MinkIKController  # imports mink: only when used
+
+        servo = self.controller.pd if hasattr(self.controller, "pd") else self.controller
+        if not isinstance(servo, PDController):
+            return np.empty((0, self.space.dim))
+        ik = MinkIKController(self.model, self.site, "site", servo, 1e3, ik_iterations=100, tolerance=1e-4)
+        found: list[np.ndarray] = []
+        batch = 16
+        for _ in range(tries):
+            if len(found) >= n:
+                break
+            seeds = self.space.sample_uniform(batch, rng)
+            direction = rng.normal(size=(batch, 3))
+            direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+            depth = 0.5 * self.target_radius * rng.uniform(size=(batch, 1)) ** (1 / 3)
+            solutions = self.space.normalize(ik.ik_toward(seeds, self.target + direction * depth))
+            ok = self.space.contains(solutions) & (self.terminals.classify(solutions) == 1)
+            found.extend(solutions[ok])
+        return np.asarray(found[:n], dtype=float).reshape(-1, self.space.dim)
+
     # -- kinematics (MuJoCo's own) ------------------------------------------------------------
 
     def site_positions(self, states: np.ndarray) -> np.ndarray:
@@ -381,6 +441,17 @@ class MjcfArm(Robot):
             "hazard_geoms": list(self.hazards),
             "robot_geoms": list(self.terminals.robot_geoms),
         }
+
+
+def _floats(value: Any) -> np.ndarray | None:
+    """``value`` as a finite float vector, or None (then the start check explains what is wrong)."""
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+    return arr if np.all(np.isfinite(arr)) else None
 
 
 def _unique(spec: mujoco.MjSpec, name: str) -> str:

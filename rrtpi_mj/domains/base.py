@@ -156,6 +156,17 @@ class Domain(abc.ABC):
     min_move: float = 0.0
     #: names of the planning coordinates, for files and plots
     state_names: tuple[str, ...] = ()
+    #: the fraction of tree samples RRTPI draws from ``goal_states()`` by default (goal
+    #: biasing; 0 = the paper's sampling from g alone)
+    goal_bias: float = 0.0
+    #: how far from a state the closed-loop policy's candidate targets lie (state units);
+    #: None: the policy's own default
+    policy_radius: float | None = None
+
+    def goal_states(self) -> np.ndarray | None:
+        """(G, d) states in the goal for goal-biased sampling, a fixed set (the same on every
+        call, so that runs stay reproducible); None when the domain has none."""
+        return None
 
     @abc.abstractmethod
     def extend(self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator) -> Transition:

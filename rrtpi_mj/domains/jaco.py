@@ -1,0 +1,108 @@
+"""Jaco: dm_control's Kinova Jaco 6-DoF arm with its hand, on a table before a shelf; presets "shelf", "under"."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import mujoco
+
+from rrtpi_mj.controllers.base import LocalController
+from rrtpi_mj.domains.arm import MjcfArm
+from rrtpi_mj.domains.jaco_scene import JACO_PRESETS, build_jaco_scene
+
+__all__ = ["Jaco"]
+
+
+class Jaco(MjcfArm):
+    """The Kinova Jaco arm (dm_control's model and meshes) reaching its pinch site into a shelf.
+
+    The scene (``rrtpi_mj.domains.jaco_scene``) mounts dm_control's Jaco arm and hand on a
+    table before a three-board shelf. RRTPI plans over the six arm joints (joints 1, 4, 5 and
+    6 are continuous and wrap on [-pi, pi); 2 and 3 keep to their ranges); the three fingers
+    are held. The goal is the hand's pinch site inside a ball of ``target_radius`` around
+    ``target``; every arm and hand geom touching the table or the shelf (its boards and
+    posts) is a hazard, found by MuJoCo's collision detection on every physics substep.
+
+    Presets: "shelf" (the target just above the middle board, reached round the boards) and
+    "under" (the target just under the middle board, reached from below). Any MjcfArm option
+    may be overridden (``Jaco.preset("shelf", controller="mink", step=0.03)``).
+
+    Args:
+        scene: the shelf scene, "shelf" or "under".
+        start: the six arm joint angles to start from (default the scene's: arm straight up).
+        target: (x, y, z) the goal ball's centre (default the scene's), metres.
+        target_radius: its radius (default the scene's 0.03 m).
+        controller, step, noise_std, horizon, kp, kv, gamma, rewards, mdp: as MjcfArm's.
+
+    Attributes:
+        model: the compiled scene (with the servos and the drawn target).
+        site: the pinch site's name in it.
+        target: (3,) and target_radius: the goal ball.
+    """
+
+    name = "jaco"
+    summary = "dm_control's Kinova Jaco 6-DoF arm reaching into a shelf"
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {name_: {"scene": name_} for name_ in JACO_PRESETS}
+    PRESET_HELP: ClassVar[Mapping[str, str]] = dict(JACO_PRESETS)
+    DEFAULT_PRESET = "shelf"
+    CONTROLLER_HELP: ClassVar[Mapping[str, str]] = {
+        "pd": "joint-space PD servos in MuJoCo physics on the six arm joints (step in radians, default 0.1)",
+        "mink": "mink differential IK on the pinch site, fingers frozen, tracked by the servos "
+        "(step in metres, default 0.02)",
+    }
+
+    def __init__(
+        self,
+        scene: str = "shelf",
+        start: Sequence[float] | None = None,
+        target: Sequence[float] | None = None,
+        target_radius: float | None = None,
+        *,
+        controller: str | LocalController = "pd",
+        step: float | None = None,
+        noise_std: float | None = None,
+        horizon: int | None = None,
+        kp: float | Sequence[float] | None = None,
+        kv: float | Sequence[float] | None = None,
+        gamma: float | None = None,
+        step_reward: float | None = None,
+        goal_reward: float | None = None,
+        obstacle_reward: float | None = None,
+        mdp: str = "paper",
+    ) -> None:
+        args = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        built = build_jaco_scene(scene)
+        spec = mujoco.MjSpec.from_string(built.xml, assets=dict(built.assets))
+        super().__init__(
+            spec,
+            joints=built.arm_joints,
+            site=built.site,
+            hazards=built.hazards,
+            target=built.target if target is None else target,
+            target_radius=built.target_radius if target_radius is None else target_radius,
+            start=built.start if start is None else start,
+            hold=dict(zip(built.finger_joints, built.finger_hold, strict=True)),
+            controller=controller,
+            step=step,
+            noise_std=noise_std,
+            horizon=horizon,
+            kp=kp,
+            kv=kv,
+            gamma=gamma,
+            step_reward=step_reward,
+            goal_reward=goal_reward,
+            hazard_reward=obstacle_reward,
+            mdp=mdp,
+        )
+        self.scene = built.preset
+        self.camera = built.camera
+        self.state_names = tuple(n.rsplit("/", 1)[-1] for n in self.joints.names)
+        self._args = args
+
+    @property
+    def obstacle_reward(self) -> float:
+        return self.hazard_reward
+
+    def config(self) -> dict[str, Any]:
+        return {**super().config(), "scene": self.scene, "model": "dm_control kinova JacoArm + JacoHand, shelf scene"}
