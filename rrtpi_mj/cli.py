@@ -125,6 +125,13 @@ def _add_algorithm_options(parser: argparse.ArgumentParser, default_best: str) -
         "Algorithm 2 (batch 1); auto (the default) grows the round with the tree (len(tree) // 16, at most 512)",
     )
     group.add_argument(
+        "--goal-bias",
+        type=_non_negative_float,
+        default=None,
+        help="fraction of tree samples drawn from goal states found by IK (default the robot's: 0 for puddle "
+        "and reacher, as in the paper; 0.05 for the MJCF arms)",
+    )
+    group.add_argument(
         "--tolerance",
         type=_non_negative_float,
         default=1e-3,
@@ -216,6 +223,7 @@ def _add_robot_parser(robots: Any, name: str) -> None:
         help="also roll the policy out from this many random starts and record its reach rate and length ratio "
         "in metrics.json (default 20 with --mdp control, else 0)",
     )
+    cls.add_cli_options(world)
     _add_algorithm_options(parser, cls.DEFAULT_BEST)
 
 
@@ -634,6 +642,7 @@ def _world(args: argparse.Namespace, layout: dict[str, Any] | None) -> Any:
         overrides["noise_std"] = args.noise_std
     if getattr(args, "mdp", "paper") != "paper":
         overrides["mdp"] = args.mdp
+    overrides.update(cls.cli_overrides(args))
     world = cls.preset(args.preset, **overrides)  # the options' own errors, before the layout's
     if layout is None:
         return world
@@ -741,6 +750,7 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
         batch=args.batch,
         best=args.best,
         pdf="paper" if args.paper_sampling else "regularized",
+        goal_bias=args.goal_bias,
     )
     resume = None
     if saved is not None:

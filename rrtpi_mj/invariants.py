@@ -100,7 +100,10 @@ def edge_limit(domain: Domain) -> EdgeLimit:
             return EdgeLimit(
                 None, "workspace", "mink with setpoint noise: the joint setpoint is not bounded by the step"
             )
-        arm = float(np.sum(np.linalg.norm(getattr(domain, "links", np.zeros((1, 2))), axis=-1)))
+        links = getattr(domain, "links", None)
+        if links is None:  # an arm whose link lengths the bound below does not know
+            return EdgeLimit(None, "workspace", "mink on an arm without planar links: no bound on its joint motion")
+        arm = float(np.sum(np.linalg.norm(links, axis=-1)))
         joint_span = float(np.linalg.norm(np.where(domain.space.wrap, domain.space.period / 2, _span(domain))))
         bound = 2 * step + PD_OVERSHOOT * arm * joint_span + _REL
         return EdgeLimit(bound, "workspace", f"the mink IK moves the fingertip at most 2 step = {2 * step:g} m")

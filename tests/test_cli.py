@@ -305,7 +305,7 @@ def test_reprs_are_short_and_readable():
     world = PuddleWorld.preset("paper", controller="kinematic")
     assert repr(world) == (
         "PuddleWorld(start=(10, 10) paper units, goal=Box((90, 90), (100, 100)), "
-        "puddles=[Box((50, 30), (70, 60))], controller='kinematic', step=1)"
+        "puddles=[Box((50, 30), (70, 60))], controller='kinematic', step=1 paper units)"
     )
     result = RRTPI(world, samples=40, particles=300).run(2)
     text = repr(result)

@@ -326,7 +326,16 @@ def test_soak_core_two_seeds_per_robot_and_controller():
     soak = load_soak()
     report = soak.soak(2, 60, 1, workers=2)
     rows = {(r["robot"], r["controller"]): r for r in report["rows"]}
-    assert set(rows) == {("puddle", "pd"), ("puddle", "kinematic"), ("reacher", "pd"), ("reacher", "mink")}
+    assert set(rows) == {
+        ("puddle", "pd"),
+        ("puddle", "kinematic"),
+        ("reacher", "pd"),
+        ("reacher", "mink"),
+        ("jaco", "pd"),
+        ("jaco", "mink"),
+        ("mjcf", "pd"),
+        ("mjcf", "mink"),
+    }
     for row in rows.values():
         assert row["runs"] == 2 and row["crashes"] == 0 and row["violations"] == 0, row
         assert row["path_length"]["mean"] is not None and row["seconds"]["total"] > 0

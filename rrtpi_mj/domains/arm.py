@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 import mujoco
 import numpy as np
 
+from rrtpi_mj.assets import model_path
 from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.pd import PDController
 from rrtpi_mj.domains.joints import JointGroup
@@ -30,9 +31,13 @@ HORIZON = 25
 MIN_MOVE = 1e-4
 #: the largest setpoint noise, radians: beyond a few turns every noisy extension spins the arm
 MAX_NOISE = 100.0
-#: the default servo's settling: its natural frequency is SETTLE / (horizon x timestep), so a
-#: step settles (critically damped, exp(-SETTLE) ~ 0.2 %) within one extension's horizon
-SETTLE = 6.0
+#: the default servos: natural frequency SETTLE / (horizon x timestep), damping ratio DAMPING_RATIO.
+#: Overdamped, because a chain's joints are coupled through its mass matrix while each servo
+#: sees only its own diagonal inertia: on the packaged three-link arm a critically damped servo
+#: overshoots a 0.1 rad step by 24 %, these by < 1 %, and settle to within about 2 % of the
+#: step in one horizon (1 % on the Jaco), over random poses (tests/test_arm.py measures it)
+SETTLE = 16.0
+DAMPING_RATIO = 2.0
 TARGET_RGBA = (0.20, 0.72, 0.30, 0.6)
 #: goal biasing for arms: the fraction of tree samples drawn from goal states found by IK
 GOAL_BIAS = 0.05
@@ -45,8 +50,8 @@ _MOVABLE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 def servo_gains(
     model: mujoco.MjModel, dofs: Sequence[int], horizon: int, qpos: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(kp, kv) per dof: a critically damped servo on the dof's own inertia at ``qpos`` (default
-    qpos0) that settles within ``horizon`` steps (natural frequency ``SETTLE / (horizon * timestep)``).
+    """(kp, kv) per dof: a servo on the dof's own inertia at ``qpos`` (default qpos0) with natural
+    frequency ``SETTLE / (horizon * timestep)`` and damping ratio ``DAMPING_RATIO``.
 
     The inertia is the diagonal of the joint-space mass matrix (armature included); it changes
     with the pose, so the servo is only about critically damped elsewhere.
@@ -59,7 +64,21 @@ def servo_gains(
     mujoco.mj_fullM(model, data, full)
     inertia = np.maximum(np.diag(full)[list(dofs)], 1e-9)
     omega = SETTLE / (horizon * float(model.opt.timestep))
-    return inertia * omega**2, 2.0 * inertia * omega
+    return inertia * omega**2, 2.0 * DAMPING_RATIO * inertia * omega
+
+
+#: the packaged example arm (models/three_link_arm.xml): the tip must reach past the wall's end
+THREE_LINK: dict[str, Any] = dict(
+    model=str(model_path("three_link_arm.xml")),
+    joints=("j1", "j2", "j3"),
+    site="tip",
+    hazards=("wall_",),
+    target=(0.2, 0.6, 0.1),
+    target_radius=0.05,
+    start=(0.0, 0.3, 0.3),
+)
+#: what `run mjcf --model FILE` starts from instead of the example's names
+_BLANK: dict[str, Any] = dict(joints=(), site=None, hazards=(), target=None, target_radius=None, start=None)
 
 
 class MjcfArm(Robot):
@@ -71,10 +90,10 @@ class MjcfArm(Robot):
     when ``site`` lies within ``target_radius`` of ``target`` (GOAL), as MuJoCo's collision
     detection finds it on every physics substep (``rrtpi_mj.domains.terminals.GeomTerminals``).
 
-    The physics model is the given one with: a position servo on every planned and held
+    The physics model is the given one with: contacts disabled (see ``contacts``), a position servo on every planned and held
     hinge/slide joint (its own ``<position>`` actuators when it has one on every planned joint
     and no gains are given; else all actuators are replaced by servos with gains ``kp``, ``kv``,
-    by default critically damped on each joint's inertia to settle within one extension),
+    by default overdamped on each joint's inertia to settle within one extension, see SETTLE),
     gravity compensation on every body (``gravcomp``: the servos then track exactly), the
     implicitfast integrator, and a visual-only sphere showing the target.
 
@@ -101,6 +120,10 @@ class MjcfArm(Robot):
             planned joint moves).
         gravcomp: compensate gravity on every body (default True), so that the servos track
             their setpoints exactly under gravity.
+        contacts: keep the model's contacts in physics (default False: a motion is a free-space
+            servo motion, as in dm_control's reacher; contact with a hazard ends it anyway,
+            found by the terminal detector, and self-contacts would only push the servos off
+            their setpoints). Self-collision is not a terminal.
         gamma, step_reward, goal_reward, hazard_reward: override the MDP's.
         mdp: the reward model, "paper" or "control" (see ``rrtpi_mj.mdp``).
 
@@ -112,9 +135,12 @@ class MjcfArm(Robot):
 
     name = "mjcf"
     summary = "any MJCF arm: plan over named joints to bring a site to a target, hazards from its geoms"
-    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {"default": {}}
-    PRESET_HELP: ClassVar[Mapping[str, str]] = {"default": "the model and names given (--model, --joints, ...)"}
-    DEFAULT_PRESET = "default"
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {"three_link": THREE_LINK}
+    PRESET_HELP: ClassVar[Mapping[str, str]] = {
+        "three_link": "the packaged planar three-link arm beside a wall (models/three_link_arm.xml); "
+        "--model and the names replace it with your arm"
+    }
+    DEFAULT_PRESET = "three_link"
     CONTROLLERS = CONTROLLERS
     CONTROLLER_HELP: ClassVar[Mapping[str, str]] = {
         "pd": "joint-space PD servo in MuJoCo physics (step in radians, default 0.1)",
@@ -124,6 +150,9 @@ class MjcfArm(Robot):
     state_unit = "rad"
     camera = ""  # the model's first camera, else MuJoCo's free camera (set per instance)
     goal_bias = GOAL_BIAS
+    scene_lift = 0.0
+    #: the default step of each controller: radians of joint motion (pd), metres of site motion (mink)
+    DEFAULT_STEPS: ClassVar[Mapping[str, float]] = {"pd": PD_STEP, "mink": MINK_STEP}
 
     def __init__(
         self,
@@ -145,6 +174,7 @@ class MjcfArm(Robot):
         kv: float | Sequence[float] | None = None,
         robot_geoms: Sequence[str] | None = None,
         gravcomp: bool = True,
+        contacts: bool = False,
         gamma: float | None = None,
         step_reward: float | None = None,
         goal_reward: float | None = None,
@@ -174,6 +204,8 @@ class MjcfArm(Robot):
         given = _floats(start)
         if given is not None and given.shape == (self.joints.dim,):
             pose[self.qpos_adr] = given
+        if not contacts:
+            spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self.model = self._build(spec, plain, kp, kv, bool(gravcomp), pose, where)
         self.hold_qpos = hold_qpos
         self.terminals = GeomTerminals(
@@ -195,8 +227,49 @@ class MjcfArm(Robot):
         self.controller, self.controller_name = self._make_controller(controller, step, noise_std)
         self.step = self.controller.step
         self.step_unit = "m" if self.controller_name == "mink" else self.joints.unit
-        self.joint_step = PD_STEP if self.controller_name == "mink" else self.step
+        self.joint_step = self.DEFAULT_STEPS["pd"] if self.controller_name == "mink" else self.step
         self.min_move = MIN_MOVE
+
+    # -- command line -----------------------------------------------------------------------------
+
+    @classmethod
+    def add_cli_options(cls, group: Any) -> None:
+        group.add_argument("--model", default=None, metavar="FILE.xml", help="the arm's MJCF file (required)")
+        group.add_argument(
+            "--joints", default=None, metavar="J1,J2,...", help="the joints to plan over, comma-separated (required)"
+        )
+        group.add_argument("--site", default=None, help="the site that must reach the target (required)")
+        group.add_argument(
+            "--hazards",
+            default="",
+            metavar="G1,PREFIX_,...",
+            help="hazard geoms: names, prefixes or globs, comma-separated",
+        )
+        group.add_argument("--target", default=None, metavar="X,Y,Z", help="the goal ball's centre, metres")
+        group.add_argument("--target-radius", type=float, default=None, help="the goal ball's radius, metres")
+        group.add_argument("--goal-geom", default=None, help="a sphere geom whose ball is the goal (instead of --target)")
+        group.add_argument("--start", default=None, metavar="Q1,Q2,...", help="start joint positions (default qpos0)")
+
+    @classmethod
+    def cli_overrides(cls, args: Any) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key in ("model", "joints", "site", "goal_geom"):
+            if getattr(args, key, None) is not None:
+                out[key] = getattr(args, key)
+        if getattr(args, "hazards", ""):
+            out["hazards"] = args.hazards
+        for key in ("target", "start"):
+            text = getattr(args, key, None)
+            if text is not None:
+                try:
+                    out[key] = [float(x) for x in str(text).split(",") if x.strip()]
+                except ValueError:
+                    raise ConfigurationError(f"--{key} takes comma-separated numbers, got {text!r}") from None
+        if getattr(args, "target_radius", None) is not None:
+            out["target_radius"] = args.target_radius
+        if "model" in out:  # your own arm: nothing of the packaged example's names is kept
+            out = {**_BLANK, **out}
+        return out
 
     # -- construction ---------------------------------------------------------------------------
 
@@ -352,12 +425,13 @@ class MjcfArm(Robot):
         half = np.where(self.space.wrap, self.space.period / 2, np.asarray(self.space.high) - self.space.low)
         diameter = float(np.linalg.norm(half))
         unit = f" {self.joints.unit}"
+        defaults = self.DEFAULT_STEPS
         if controller == "pd":
-            step = self._checked_step(step, PD_STEP, smallest=2 * MIN_MOVE, largest=diameter, unit=unit)
+            step = self._checked_step(step, defaults["pd"], smallest=2 * MIN_MOVE, largest=diameter, unit=unit)
         else:
-            step = self._checked_step(step, MINK_STEP, smallest=1e-6, largest=100.0, unit=" m")
+            step = self._checked_step(step, defaults["mink"], smallest=1e-6, largest=100.0, unit=" m")
         noise = self._checked_noise(noise_std, MAX_NOISE, "beyond a few turns every noisy extension spins the arm")
-        servo_step = step if controller == "pd" else PD_STEP
+        servo_step = step if controller == "pd" else defaults["pd"]
         pd = PDController(
             self.model,
             self.space,
@@ -417,6 +491,10 @@ class MjcfArm(Robot):
     def site_positions(self, states: np.ndarray) -> np.ndarray:
         """(N, 3) the goal site's world position at planning states (N, d), metres."""
         return self.terminals.site_positions(states)
+
+    def scene_points(self, states: np.ndarray) -> np.ndarray:
+        """(N, 3) the site's positions: a video draws the tree and the path where the site goes."""
+        return self.site_positions(states)
 
     def qpos(self, states: np.ndarray) -> np.ndarray:
         return self.joints.qpos(states, self.hold_qpos)

@@ -46,10 +46,16 @@ class Jaco(MjcfArm):
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {name_: {"scene": name_} for name_ in JACO_PRESETS}
     PRESET_HELP: ClassVar[Mapping[str, str]] = dict(JACO_PRESETS)
     DEFAULT_PRESET = "shelf"
+    #: a 6-D joint space wants longer steps than a planar arm: with 0.1 rad a 3000-node tree
+    #: rarely gets its hand into the shelf; 0.25 rad reaches it (docs/results/jaco.md)
+    DEFAULT_STEPS: ClassVar[Mapping[str, float]] = {"pd": 0.25, "mink": 0.05}
+    #: the pinch site's goal ball is a thin set of the 6-D joint space: a fifth of each tree's
+    #: samples are goal states found by IK (see MjcfArm.goal_states)
+    goal_bias = 0.2
     CONTROLLER_HELP: ClassVar[Mapping[str, str]] = {
-        "pd": "joint-space PD servos in MuJoCo physics on the six arm joints (step in radians, default 0.1)",
+        "pd": "joint-space PD servos in MuJoCo physics on the six arm joints (step in radians, default 0.25)",
         "mink": "mink differential IK on the pinch site, fingers frozen, tracked by the servos "
-        "(step in metres, default 0.02)",
+        "(step in metres, default 0.05)",
     }
 
     def __init__(
@@ -99,6 +105,14 @@ class Jaco(MjcfArm):
         self.camera = built.camera
         self.state_names = tuple(n.rsplit("/", 1)[-1] for n in self.joints.names)
         self._args = args
+
+    @classmethod
+    def add_cli_options(cls, group: object) -> None:
+        """The Jaco builds its own scene: no model options."""
+
+    @classmethod
+    def cli_overrides(cls, args: object) -> dict[str, object]:
+        return {}
 
     @property
     def obstacle_reward(self) -> float:

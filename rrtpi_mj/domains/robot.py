@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rrtpi_mj.domains.base import Domain, Terminal, Transition
-from rrtpi_mj.domains.terminals import RegionTerminals, Stop, TerminalDetector
+from rrtpi_mj.domains.terminals import Stop, TerminalDetector
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.mdp import MDP, PAPER, get_mdp
 from rrtpi_mj.regions import Region, find_point, region_from_dict
@@ -136,12 +136,29 @@ class Robot(Domain):
         point mass, the reacher's fingertip); robots without one raise NotImplementedError."""
         raise NotImplementedError(f"{type(self).__name__} has no planar workspace point")
 
+    def scene_points(self, states: np.ndarray) -> np.ndarray:
+        """(N, 3) where a video draws planning states (N, d) in the scene: the planar point at
+        height ``scene_z`` (an arm with a site in 3-D draws the site itself)."""
+        points = np.asarray(self.workspace(np.asarray(states, dtype=float).reshape(-1, self.space.dim)), dtype=float)
+        return np.column_stack([points, np.full(len(points), float(self.scene_z))])
+
     def qpos(self, states: np.ndarray) -> np.ndarray:
         """(N, nq) the model's full qpos at planning states (N, d), the other joints held (for rendering)."""
         states = np.asarray(states, dtype=float).reshape(-1, self.space.dim)
         out = np.tile(self.model.qpos0, (len(states), 1))
         out[:, self.qpos_adr] = states
         return out
+
+    # -- command line -----------------------------------------------------------------------
+
+    @classmethod
+    def add_cli_options(cls, group: Any) -> None:
+        """Add the robot's own options to its ``rrtpi-mj run NAME`` argument group (none by default)."""
+
+    @classmethod
+    def cli_overrides(cls, args: Any) -> dict[str, Any]:
+        """The constructor arguments that the robot's own command-line options give."""
+        return {}
 
     # -- construction helpers ---------------------------------------------------------------
 
@@ -304,10 +321,13 @@ class Robot(Domain):
 
     @property
     def regions(self) -> list[tuple[Region, Terminal]]:
-        """Every analytic terminal region with its kind, the goal first (empty for a robot whose
-        terminals come from its model's geometry only)."""
-        terminals = self.terminals
-        return terminals.regions if isinstance(terminals, RegionTerminals) else []
+        """The robot's goal and hazards as planar regions with their kinds, the goal first, for
+        figures (the reacher's obstacles, whose terminal test is MuJoCo's geometry, are drawn
+        from these); empty for a robot whose terminals are its model's geoms alone."""
+        goal = getattr(self, "goal", None)
+        if not isinstance(goal, Region):
+            return []
+        return [(goal, Terminal.GOAL), *((h, Terminal.HAZARD) for h in self.hazards)]
 
     def classify(self, states: np.ndarray) -> np.ndarray:
         states = np.asarray(states, dtype=float).reshape(-1, self.space.dim)

@@ -208,7 +208,8 @@ def plot_workspace(
 
 
 def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110, plan: Any | None = None) -> list[Path]:
-    """Write tree.png, value.png and best_path.png (and workspace.png for an arm) into ``out_dir``.
+    """Write tree.png, value.png and best_path.png (and workspace.png for the reacher) into ``out_dir``;
+    for an arm with a 3-D site, ``rrtpi_mj.viz.arm_figures.save_arm_figures``'s figures.
 
     With ``plan`` (``result.plan()``), best_path.png and workspace.png also draw the plan.
 
@@ -217,6 +218,10 @@ def save_run_figures(result: Any, out_dir: str | Path, *, dpi: int = 110, plan: 
     """
     out_dir = Path(out_dir)
     domain = result.domain
+    if hasattr(domain, "site_positions"):  # an arm with a 3-D site: its own figures
+        from rrtpi_mj.viz.arm_figures import save_arm_figures
+
+        return save_arm_figures(result, out_dir, dpi=dpi, plan=plan)
     tree = result.trees[-1]
     node_values = result.values[-1](tree.states)
     path = result.best_path()

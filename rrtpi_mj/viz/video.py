@@ -257,8 +257,8 @@ def render_video(
     """Render the robot replaying ``path`` to an H.264 MP4.
 
     Args:
-        domain: a Robot (it has ``model``, ``controller``, ``workspace``, ``qpos_adr``,
-            ``camera`` and ``scene_z``).
+        domain: a Robot (it has ``model``, ``motion``, ``qpos``, ``scene_points``, ``camera``
+            and ``scene_lift``).
         path: (K, d) planning states of the path, first the start.
         out_file: the MP4 to write (written to a temporary name, then renamed).
         tree_states, tree_parents: the tree to draw (optional), its edges coloured by
@@ -307,27 +307,24 @@ def render_video(
         [np.interp(frame_times, replay.times, replay.states[:, j]) for j in range(domain.space.dim)]
     )
 
-    z = float(domain.scene_z)
+    lift = np.array([0.0, 0.0, float(domain.scene_lift)])
     lines = []
     if tree_states is not None and tree_parents is not None and len(tree_states) > 1:
         tree_states = np.asarray(tree_states, dtype=float)
         child = np.arange(1, len(tree_states))
-        a = domain.workspace(tree_states[np.asarray(tree_parents)[child]])
-        b = domain.workspace(tree_states[child])
+        points = domain.scene_points(tree_states)
+        a, b = points[np.asarray(tree_parents)[child]], points[child]
         colours = (
             _edge_colours(np.asarray(node_values)[child])
             if node_values is not None
             else np.tile(np.array([0.3, 0.45, 0.7, 1.0], dtype=np.float32), (len(child), 1))
         )
-        level = np.full(len(a), z)
-        lines.append(_Lines(np.column_stack([a, level]), np.column_stack([b, level]), colours, 1.5))
+        lines.append(_Lines(a, b, colours, 1.5))
     if motions is not None and len(path) > 1:  # the tree path beside the replayed plan
-        ref = domain.workspace(np.asarray(path, dtype=float))
-        ref3 = np.column_stack([ref, np.full(len(ref), z + 0.5 * domain.scene_lift)])
+        ref3 = domain.scene_points(np.asarray(path, dtype=float)) + 0.5 * lift
         lines.append(_Lines(ref3[:-1], ref3[1:], np.tile(TREE_PATH_RGBA, (len(ref3) - 1, 1)), 2.5))
-    # The path drawn so far: the fingertip's (or the mass's) trace through the frames.
-    trace = domain.workspace(frames)
-    trace3 = np.column_stack([trace, np.full(len(trace), z + domain.scene_lift)])
+    # The path drawn so far: the fingertip's, the site's (or the mass's) trace through the frames.
+    trace3 = domain.scene_points(frames) + lift
     trail = _Lines(trace3[:-1], trace3[1:], np.tile(PATH_RGBA, (len(trace3) - 1, 1)), 4.0)
     trail_counts = np.arange(len(frames))
     keep = set(np.linspace(0, len(frames) - 1, max(1, strip_frames)).round().astype(int).tolist()) if strip else set()
@@ -352,9 +349,9 @@ def render_video(
         try:
             bar = tqdm(frames, unit="frame", disable=None if progress else True, desc="rendering")
             for index, (state, trail_count) in enumerate(zip(bar, trail_counts, strict=True)):
-                data.qpos[domain.qpos_adr] = state
+                data.qpos[:] = domain.qpos(state[None])[0]
                 mujoco.mj_forward(model, data)
-                renderer.update_scene(data, camera=domain.camera)
+                renderer.update_scene(data, camera=domain.camera or -1)
                 scene = renderer.scene
                 scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2.5x faster in software GL
                 for group in lines:

@@ -1,0 +1,111 @@
+"""Figures of a run on an arm with a 3-D site (MjcfArm, Jaco): the site's path on two planes, V along the plan."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
+
+__all__ = ["hazard_boxes", "save_arm_figures"]
+
+#: the two projections drawn: (name, horizontal axis, vertical axis)
+PLANES = (("top view", 0, 1), ("side view", 0, 2))
+_AXIS = "xyz"
+TREE_COLOR = "#b8c4d6"
+PATH_COLOR = "#d62728"
+PLAN_COLOR = "#111111"
+
+
+def hazard_boxes(domain: Any) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, lo, hi) world-axis bounding boxes of the hazard geoms at the model's qpos0
+    (exact for the axis-aligned boxes of the Jaco's shelf and table)."""
+    model = domain.model
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    out = []
+    for name in domain.hazards:
+        gid = model.geom(name).id
+        centre, rot = data.geom_xpos[gid], data.geom_xmat[gid].reshape(3, 3)
+        if int(model.geom_type[gid]) == int(mujoco.mjtGeom.mjGEOM_BOX):
+            half = model.geom_size[gid]
+        else:  # MuJoCo's own local bounding box of the geom
+            centre = centre + rot @ model.geom_aabb[gid, :3]
+            half = model.geom_aabb[gid, 3:]
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        world = centre + corners @ rot.T
+        out.append((name, world.min(axis=0), world.max(axis=0)))
+    return out
+
+
+def _draw_plane(ax: Any, domain: Any, h: int, v: int, tree_sites: np.ndarray, traces: list[tuple]) -> None:
+    for _name, lo, hi in hazard_boxes(domain):
+        ax.add_patch(
+            Rectangle((lo[h], lo[v]), hi[h] - lo[h], hi[v] - lo[v], facecolor="#6b7080", alpha=0.45, edgecolor="#3d404a")
+        )
+    ax.scatter(tree_sites[:, h], tree_sites[:, v], s=1, color=TREE_COLOR, label="tree nodes (site)", zorder=2)
+    for sites, color, label in traces:
+        ax.plot(sites[:, h], sites[:, v], color=color, linewidth=2.0, label=label, zorder=4)
+        ax.plot(sites[0, h], sites[0, v], "o", color=color, markersize=4, zorder=5)
+    target = np.asarray(domain.target)
+    ax.add_patch(
+        Circle((target[h], target[v]), domain.target_radius, facecolor="#3cb44b", alpha=0.7, edgecolor="#1e7a2e", zorder=6)
+    )
+    ax.set_xlabel(f"{_AXIS[h]} (m)")
+    ax.set_ylabel(f"{_AXIS[v]} (m)")
+    ax.set_aspect("equal")
+
+
+def save_arm_figures(result: Any, out_dir: str | Path, *, dpi: int = 110, plan: Any | None = None) -> list[Path]:
+    """Write site_path.png (the site's tree, best path and plan projected on the x-y and x-z
+    planes, with the hazard geoms' boxes and the goal ball) and value_along.png (V at the states
+    along the best path and the plan, against their joint-space length) into ``out_dir``.
+
+    Returns:
+        The paths written.
+    """
+    out_dir = Path(out_dir)
+    domain = result.domain
+    tree = result.trees[-1]
+    value = result.values[-1]
+    path = np.asarray(result.best_path(), dtype=float)
+    unit = domain.state_unit
+    traces = [(domain.site_positions(path), PATH_COLOR, f"best tree path ({result.rule})")]
+    if plan is not None:
+        traces.append((domain.site_positions(plan.path), PLAN_COLOR, "plan"))
+    shown = tree.states if len(tree.states) <= 20000 else tree.states[:: len(tree.states) // 20000 + 1]
+    tree_sites = domain.site_positions(shown)
+    written = []
+
+    fig = Figure(figsize=(11.0, 5.2))
+    for k, (name, h, v) in enumerate(PLANES):
+        ax = fig.add_subplot(1, 2, k + 1)
+        _draw_plane(ax, domain, h, v, tree_sites, traces)
+        ax.set_title(f"{name} of the site {domain.site.rsplit('/', 1)[-1]}")
+        if k == 0:
+            ax.legend(loc="lower left", fontsize=7, markerscale=4)
+    reached = "reaches" if result.reached_goal else "does not reach"
+    title = f"tree path {result.path_length():.3f} {unit}, {reached} the goal"
+    if plan is not None:
+        title += f"; plan {plan.length:.3f} {unit}, {'reaches' if plan.reached_goal else 'does not reach'} it"
+    fig.suptitle(title)
+    written.append(out_dir / "site_path.png")
+    fig.savefig(written[-1], dpi=dpi, bbox_inches="tight")
+
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.add_subplot()
+    for states, color, label in [(path, PATH_COLOR, "best tree path"), *([(plan.path, PLAN_COLOR, "plan")] if plan else [])]:
+        states = np.asarray(states, dtype=float)
+        steps = domain.space.distance(states[:-1], states[1:]) if len(states) > 1 else np.zeros(0)
+        along = np.concatenate([[0.0], np.cumsum(steps)])
+        ax.plot(along, value(states), color=color, marker=".", label=label)
+    ax.set_xlabel(f"joint-space length along the path ({unit})")
+    ax.set_ylabel("V")
+    ax.set_title(f"V after iteration {len(result.trees)} along the paths")
+    ax.legend(fontsize=8)
+    written.append(out_dir / "value_along.png")
+    fig.savefig(written[-1], dpi=dpi, bbox_inches="tight")
+    return written
