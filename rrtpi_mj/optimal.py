@@ -16,7 +16,8 @@ path touches its boundary (the infimum over paths that enter it).
 
 ``optimal_path(domain)`` dispatches: point robots get this exact visibility graph; robots whose
 regions live in a workspace (the reacher arm) get the certified bracket of
-``rrtpi_mj.optimal_grid.grid_optimal_path`` in their own joint space.
+``rrtpi_mj.optimal_grid.grid_optimal_path`` in their own joint space, with every geom of the
+arm tested against the obstacles (``links=True``, the default) or the fingertip alone.
 """
 
 from __future__ import annotations
@@ -268,16 +269,21 @@ def shortest_path(
     return OptimalPath(path, upper, min(lower, upper), exact)
 
 
-def optimal_path(domain: Any, *, segments: int = 128, cells: int | None = None) -> OptimalPath:
+def optimal_path(
+    domain: Any, *, segments: int = 128, cells: int | Sequence[int] | None = None, links: bool = True
+) -> OptimalPath:
     """The shortest path of a domain from its start to its goal, avoiding its hazards.
 
     A point robot (e.g. PuddleWorld: no ``workspace_names``, its planar state is the point
     tested against the regions) gets the visibility-graph optimum of ``shortest_path``, exact
     with Box hazards and bracketed with round ones (``segments``). A robot with a workspace map
-    (``workspace_names`` non-empty, e.g. the Reacher, whose fingertip is tested) gets the
-    bracket of ``rrtpi_mj.optimal_grid.grid_optimal_path`` at ``cells`` (default
-    ``DEFAULT_CELLS``): a certified feasible path in joint space, its length, and a rigorous
-    lower bound (lengths in the state space's own metric, ``domain.space.path_length``).
+    (``workspace_names`` non-empty, e.g. the Reacher) gets the bracket of
+    ``rrtpi_mj.optimal_grid.grid_optimal_path`` at ``cells`` (default ``DEFAULT_CELLS``): a
+    certified feasible path in joint space, its length, and a rigorous lower bound (lengths in
+    the state space's own metric, ``domain.space.path_length``). With ``links`` (the default)
+    a state is a hazard when any geom of the arm touches an obstacle, read from the robot's
+    MuJoCo model; ``links=False`` tests the fingertip point alone (the goal is always the
+    fingertip's). A point robot is its own only link: ``links`` changes nothing for it.
 
     Raises:
         ConfigurationError: the domain is neither (not 2-D, or a point robot on a wrapped
@@ -286,7 +292,7 @@ def optimal_path(domain: Any, *, segments: int = 128, cells: int | None = None) 
     if getattr(domain, "workspace_names", ()):
         from rrtpi_mj.optimal_grid import DEFAULT_CELLS, grid_optimal_path  # imports this module
 
-        return grid_optimal_path(domain, DEFAULT_CELLS if cells is None else cells)
+        return grid_optimal_path(domain, DEFAULT_CELLS if cells is None else cells, links=links)
     if domain.space.dim != 2 or any(domain.space.wrap):
         raise ConfigurationError(
             f"optimal_path needs a point robot whose planar state is its workspace, or a robot with a "

@@ -2,13 +2,18 @@
 
 ``grid_optimal_path(robot)`` brackets the length of the shortest path in the planning space
 (Euclidean, wrapped coordinates the short way: ``robot.space.path_length``) from the robot's
-start to a state whose workspace point ``robot.workspace(q)`` touches the goal, through states
-whose workspace point lies in no hazard. Regions are open sets, as everywhere in the project: a
-path may touch a hazard's boundary, and the goal counts as reached on touching its boundary (the
-infimum over paths that enter it). Non-wrapped coordinates keep to their bounds (the reacher's
-wrist range); wrapped ones (its shoulder) go round. It returns an ``OptimalPath``: a feasible
-path, its length (the upper bound) and a lower bound, so that
-``lower_bound <= optimum <= length``.
+start to a state whose workspace point ``robot.workspace(q)`` (the fingertip) touches the goal,
+through states in which no part of the robot touches a hazard. The parts (``links``, the
+default): every geom of the arm, read from the robot's MuJoCo model (``robot.model``: the
+capsules "arm" and "hand" and the sphere "finger" of dm_control's reacher); a state is a hazard
+when some geom's planar axis segment (a sphere's: its centre) comes closer than the geom's radius
+to an obstacle (obstacles are vertical extrusions of planar regions, so in the plane this test is
+exact). With ``links=False``, the fingertip point alone, as before. Regions are open sets, as
+everywhere in the project: a path may touch a hazard's boundary (a link at exactly its radius
+from it), and the goal counts as reached on touching its boundary (the infimum over paths that
+enter it). Non-wrapped coordinates keep to their bounds (the reacher's wrist range); wrapped
+ones (its shoulder) go round. It returns an ``OptimalPath``: a feasible path, its length (the
+upper bound) and a lower bound, so that ``lower_bound <= optimum <= length``.
 
 Certificates. The workspace map f is known in closed form for the project's two robots: the
 identity (the point mass) and a planar two-link chain (``robot.base``, ``robot.links``; both
@@ -25,6 +30,40 @@ region (Box, Disc, Capsule) is convex, so its signed distance sd is convex and 1
   ``sd(f(c)) - |J^T grad sd| . w - M(w) / 2 > 0`` (convexity of sd and the Taylor remainder),
   and lies inside it when the largest sd at the corners of the linearised image, plus
   ``M(w) / 2``, is negative.
+
+Links. A geom of the arm is a segment ``p(q, s) = base + R(q1) u(s) + R(q1 + q2) v(s)``, s in
+[0, 1], u and v affine in s: the arm capsule's axis has v = 0 and u from its one end to the
+other; the hand's has u = the first link and v along the hand; the finger sphere is a point (u,
+v constant). Its geometry is read from MuJoCo's own forward kinematics (``mj_kinematics`` at
+q = 0: the joints' anchors and axes, the geoms' frames, half-lengths and radii) and checked
+against it on probe states (``ConfigurationError`` where the closed form disagrees, a joint is
+not a hinge about +z, or a geom is not a capsule or sphere in the plane). For each fixed s,
+p(., s) is a two-link map, so the same bound holds with ``M_L(d) = max over s = 0, 1 of
+|u(s)| d1^2 + |v(s)| (d1 + d2)^2`` (the terms are convex in s), which is at most the
+fingertip's M(d). A link of radius r touches a region K exactly when
+``g(q) = min_s sd_K(p(q, s)) < r`` (sd of K dilated by r is sd_K - r), and the certificates
+above carry over to g:
+
+* A segment q(t) = a + t d keeps the link out when the convex hull of the link's ends at a and
+  at b (four points) is farther than ``r + M_L(d) / 8`` from K: for each s, p(q(t), s) lies
+  within ``M_L(d) / 8`` of the chord point ``(1 - t) p(a, s) + t p(b, s)``, which is bilinear
+  in (s, t) and so lies in that hull. The hull's distance is exact: the least over the six
+  segments between the four points, or 0 where the hull holds a point of K. (A cheaper bound
+  is tried first: ``(d_a + d_b - D) / 2``, with d_a, d_b the link's distances at the two ends
+  and D the larger move of its two ends.)
+* A segment stays in the link's hazard when for one s (tried: the nearest points of the link at
+  both ends and at the middle of the piece) ``sd_K(p(., s)) < r - M_L(d) / 8`` at both ends:
+  sd_K is convex along that point's chord. Pieces are halved up to 4 times to find one.
+* A cell misses the link's hazard when ``min over the 8 points p(c, s) + J_s(c) (+-w) (s = 0,
+  1) of u . x - h_K(u) - M_L(w) / 2 > r`` for the unit u = grad sd_K at the centre's nearest
+  link point and h_K the support function of K: the linearisation is bilinear in (s, offset),
+  so over the cell and the link it lies in the hull of those 8 points, and
+  ``sd_K(x) >= u . x - h_K(u)``. It lies inside it when the corners' largest sd at the
+  centre's nearest s, plus ``M_L(w) / 2``, is below r.
+
+Every (obstacle, link) pair is a hazard of its own (its preimage traced into its own polygons;
+they may overlap, which the relaxation below allows); a pair that the cell test clears on every
+cell (e.g. the arm capsule, which cannot reach the presets' obstacle) is dropped.
 
 Upper bound: a path every segment of which is certified. The hazards' sampled preimages,
 dilated by a margin and by every cell the cell test cannot clear, are traced into polygons; the
@@ -58,9 +97,11 @@ Lower bound: the optimum of a relaxed problem, which is no longer than the true 
   inside). Each of these tests errs only toward "visible", which can only lower the bound.
 
 Both bounds are therefore rigorous up to floating-point rounding (every test carries a small
-tolerance, 1e-10 relative); nothing is fitted or estimated, and ``exact`` is False. The gap
-shrinks roughly as 1/cells: on the reacher presets it is about 0.004 rad (easy) and 0.002 rad
-(hard) at the default 512 cells, for about 1.5 s of CPU time and 0.4 GB of memory.
+tolerance, 1e-10 relative), with links as with the fingertip; nothing is fitted or estimated,
+and ``exact`` is False. The gap shrinks roughly as 1/cells: on the reacher presets at the
+default 512 cells it is about 0.004 rad (easy) and 0.002 rad (hard) for the fingertip alone,
+for about 1.5 s of CPU time and 0.4 GB of memory, and about 0.002 rad for every link, for
+about 7 to 9 s (two (obstacle, link) pairs bind instead of one, each costlier to test).
 """
 
 from __future__ import annotations
@@ -76,7 +117,6 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from rrtpi_mj.domains.base import Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.optimal import OptimalPath
 from rrtpi_mj.regions import Box, Capsule, Disc, Region
@@ -96,6 +136,8 @@ _SIMPLIFY_TOLERANCE = 0.0625
 _SIMPLIFY_SPAN = 48
 #: halvings of a segment piece before the certificate gives up on it
 _MAX_DEPTH = 12
+#: halvings of a piece before the inside certificate of a link (not a point) gives up on it
+_INSIDE_DEPTH = 4
 #: rounds of the upper bound's tightening (insert midpoints, relax, merge)
 _ROUNDS = 5
 _SWEEPS = 12
@@ -184,23 +226,122 @@ class _Shape:
 
     def chord_distance(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """Distance from the closed segments p0-p1 to the region's closure (0 where they meet)."""
+        if self.box is None and self.core[0] is self.core[1]:  # a disc: its centre's distance
+            return np.maximum(_point_segment_distance(self.core[0], p0, p1) - self.radius, 0.0)
         if self.box is None:
             a, b = self.core
             dist = _segment_segment_distance(p0, p1, np.broadcast_to(a, p0.shape), np.broadcast_to(b, p0.shape))
             return np.maximum(dist - self.radius, 0.0)
+        # a segment meets the closed box where its slab intervals overlap (Liang-Barsky); else the
+        # nearest pair of the two disjoint convex sets holds an end of the segment or a corner
         lo, hi = self.box
-        corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-        inside = np.all((p0 >= lo) & (p0 <= hi), axis=-1) | np.all((p1 >= lo) & (p1 <= hi), axis=-1)
+        d = p1 - p0
+        enter, leave = np.zeros(p0.shape[:-1]), np.ones(p0.shape[:-1])
+        miss = np.zeros(p0.shape[:-1], dtype=bool)
+        for k in range(2):
+            still = d[..., k] == 0
+            miss |= still & ((p0[..., k] < lo[k]) | (p0[..., k] > hi[k]))
+            step = np.where(still, 1.0, d[..., k])
+            ta, tb = (lo[k] - p0[..., k]) / step, (hi[k] - p0[..., k]) / step
+            enter = np.where(still, enter, np.maximum(enter, np.minimum(ta, tb)))
+            leave = np.where(still, leave, np.minimum(leave, np.maximum(ta, tb)))
+        meet = ~miss & (enter <= leave)
         dist = np.minimum(self._box_distance(p0), self._box_distance(p1))
-        for k in range(4):
-            c0, c1 = np.broadcast_to(corners[k], p0.shape), np.broadcast_to(corners[(k + 1) % 4], p0.shape)
-            dist = np.minimum(dist, _segment_segment_distance(p0, p1, c0, c1))
-        return np.where(inside, 0.0, dist)
+        for x in (lo[0], hi[0]):
+            for y in (lo[1], hi[1]):
+                dist = np.minimum(dist, _point_segment_distance(np.array([x, y]), p0, p1))
+        return np.where(meet, 0.0, dist)
 
     def _box_distance(self, p: np.ndarray) -> np.ndarray:
         assert self.box is not None
         lo, hi = self.box
         return np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0), axis=-1)
+
+
+    # -- what the link-aware certificates need ---------------------------------------------------
+
+    def anchor(self) -> np.ndarray:
+        """(2,) a point of the region (a region meets a convex set holding it)."""
+        if self.box is not None:
+            return (self.box[0] + self.box[1]) / 2
+        return self.core[0]
+
+    def support(self, u: np.ndarray) -> np.ndarray:
+        """(...) the support function max over the region's closure of u . y, for directions u (..., 2)."""
+        if self.box is not None:
+            lo, hi = self.box
+            return u @ ((lo + hi) / 2) + np.abs(u) @ ((hi - lo) / 2)
+        a, b = self.core
+        return np.maximum(u @ a, u @ b) + self.radius * np.linalg.norm(u, axis=-1)
+
+    def _line_candidates(self, p0: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """(..., k) parameters s in [0, 1] among which lies a minimiser of sd(p0 + s e) over [0, 1].
+
+        sd is convex along the segment. Where the minimum is positive (the segment misses the
+        region) the nearest pair of points of two disjoint convex sets, one a segment, has an end
+        of the segment or (a region's vertex or core end projected on it) in it; where it is not,
+        a disc's or capsule's minimiser is the nearest point to (or a crossing of) its core, and a
+        box's sd is there the maximum of four affine functions, minimised at an end or where two
+        of them cross.
+        """
+        ee = _dot(e, e)
+        safe = np.where(ee > 0, ee, 1.0)
+
+        def project(x: np.ndarray) -> np.ndarray:
+            return np.where(ee > 0, np.clip(_dot(x - p0, e) / safe, 0.0, 1.0), 0.0)
+
+        cands = [np.zeros(p0.shape[:-1]), np.ones(p0.shape[:-1])]
+        if self.box is not None:
+            lo, hi = self.box
+            for x in (lo[0], hi[0]):
+                for y in (lo[1], hi[1]):
+                    cands.append(project(np.broadcast_to(np.array([x, y]), p0.shape)))
+            c, w = (lo + hi) / 2, (hi - lo) / 2
+            # the four affine functions alpha + beta s of the box's interior sd along the line
+            x, y = p0[..., 0] - c[0], p0[..., 1] - c[1]
+            alpha = [x - w[0], -x - w[0], y - w[1], -y - w[1]]
+            beta = [e[..., 0], -e[..., 0], e[..., 1], -e[..., 1]]
+            for i in range(4):
+                for j in range(i + 1, 4):
+                    den = beta[i] - beta[j]
+                    s = np.where(den != 0, (alpha[j] - alpha[i]) / np.where(den != 0, den, 1.0), 0.0)
+                    cands.append(np.clip(s, 0.0, 1.0))
+        else:
+            a, b = self.core
+            for x in (a, b):
+                cands.append(project(np.broadcast_to(x, p0.shape)))
+            ab = np.broadcast_to(b - a, p0.shape)
+            den = _cross(e, ab)
+            s = np.where(den != 0, _cross(np.broadcast_to(a, p0.shape) - p0, ab) / np.where(den != 0, den, 1.0), 0.0)
+            cands.append(np.clip(s, 0.0, 1.0))
+        return np.stack(cands, axis=-1)
+
+    def segment_sd(self, p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The least sd over the closed segments p0-p1 (..., 2), and where on them it is (s in [0, 1])."""
+        e = p1 - p0
+        s = self._line_candidates(p0, e)
+        values = self.sd(p0[..., None, :] + s[..., None] * e[..., None, :])
+        best = np.argmin(values, axis=-1)[..., None]
+        return np.take_along_axis(values, best, -1)[..., 0], np.take_along_axis(s, best, -1)[..., 0]
+
+    def hull_distance(self, points: np.ndarray) -> np.ndarray:
+        """(...) the distance from the convex hull of four points (..., 4, 2) to the region's closure.
+
+        Two disjoint convex sets are nearest at their boundaries, and the hull's edges are among
+        the six segments between the points; they meet when one of those segments meets the region
+        or the hull, the union of the four triangles of three points, holds the region's anchor.
+        """
+        dist = np.full(points.shape[:-2], np.inf)
+        for i in range(4):
+            for j in range(i + 1, 4):
+                dist = np.minimum(dist, self.chord_distance(points[..., i, :], points[..., j, :]))
+        x = np.broadcast_to(self.anchor(), points.shape[:-2] + (2,))
+        for skip in range(4):
+            a, b, c = (points[..., k, :] for k in range(4) if k != skip)
+            d1, d2, d3 = _cross(b - a, x - a), _cross(c - b, x - b), _cross(a - c, x - c)
+            inside = ((d1 >= 0) & (d2 >= 0) & (d3 >= 0)) | ((d1 <= 0) & (d2 <= 0) & (d3 <= 0))
+            dist = np.where(inside, 0.0, dist)
+        return dist
 
 
 class _Kinematics:
@@ -273,6 +414,282 @@ class _Kinematics:
         if self.identity:
             return np.zeros(d.shape[:-1])
         return self.l1 * d[..., 0] ** 2 + self.l2 * (d[..., 0] + d[..., 1]) ** 2
+
+
+def _rotate(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(..., 2) the planar vector v (2,) rotated by the angles (...)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([c * v[0] - s * v[1], s * v[0] + c * v[1]], axis=-1)
+
+
+def _perp(v: np.ndarray) -> np.ndarray:
+    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+
+
+class _Link:
+    """A part of the robot in the workspace, a point or a segment moving with the joints.
+
+    A chain link is the set of points ``p(q, s) = base + R(q1) u(s) + R(q1 + q2) v(s)``, s in
+    [0, 1], with u and v affine in s (given at s = 0 and s = 1): the arm's capsule axis has
+    v = 0, the hand's u = the first link, the finger is a point (u, v constant). For every
+    fixed s this is a two-link map, so ``|d^2/dt^2 p(q + t d, s)| <= |u(s)| d1^2 +
+    |v(s)| (d1 + d2)^2``, and the largest over s is at s = 0 or 1 (|u(s)|, |v(s)| are convex).
+    The robot's own workspace point (``tip``) is a point link too, evaluated by ``kin``.
+    """
+
+    def __init__(
+        self, name: str, radius: float, base: np.ndarray, u: np.ndarray, v: np.ndarray, kin: _Kinematics | None = None
+    ) -> None:
+        self.name, self.radius, self.kin = name, float(radius), kin
+        self.base, self.u, self.v = np.asarray(base, float), np.asarray(u, float), np.asarray(v, float)
+        self.point = bool(np.array_equal(self.u[0], self.u[1]) and np.array_equal(self.v[0], self.v[1]))
+        nu, nv = np.linalg.norm(self.u, axis=1), np.linalg.norm(self.v, axis=1)
+        if kin is not None:
+            self.unit = kin.l1 + 2 * kin.l2
+            self.lipschitz = kin.lipschitz
+        else:
+            #: M(d) <= unit |d|^2, and |J| <= lipschitz
+            self.unit = float(np.max(nu + 2 * nv))
+            self.lipschitz = float(np.max(np.hypot(nu + nv, nv)))
+
+    @classmethod
+    def tip(cls, kin: _Kinematics) -> _Link:
+        """The robot's own workspace point (``robot.workspace``), radius 0."""
+        return cls("tip", 0.0, kin.base, np.stack([kin.links[0]] * 2), np.stack([kin.links[1]] * 2), kin)
+
+    def at(self, q: np.ndarray, end: int) -> np.ndarray:
+        """(..., 2) p(q, s) at s = end (0 or 1)."""
+        if self.kin is not None:
+            return self.kin.tip(q)
+        return self.base + _rotate(self.u[end], q[..., 0]) + _rotate(self.v[end], q[..., 0] + q[..., 1])
+
+    def ends(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p0 = self.at(q, 0)
+        return p0, (p0 if self.point else self.at(q, 1))
+
+    def jacobian(self, q: np.ndarray, end: int) -> np.ndarray:
+        """(..., 2, 2) d p(q, s) / d q at s = end."""
+        if self.kin is not None:
+            return self.kin.jacobian(q)
+        e1, e2 = _rotate(self.u[end], q[..., 0]), _rotate(self.v[end], q[..., 0] + q[..., 1])
+        return np.stack([_perp(e1 + e2), _perp(e2)], axis=-1)
+
+    def curvature(self, d: np.ndarray) -> np.ndarray:
+        """(...) a bound on |d^2/dt^2 p(q + t d, s)| over all q and s, for displacements d (..., 2)."""
+        if self.kin is not None:
+            return self.kin.curvature(d)
+        out = np.zeros(d.shape[:-1])
+        for end in (0, 1):
+            nu, nv = float(np.linalg.norm(self.u[end])), float(np.linalg.norm(self.v[end]))
+            out = np.maximum(out, nu * d[..., 0] ** 2 + nv * (d[..., 0] + d[..., 1]) ** 2)
+        return out
+
+
+class _Constraint:
+    """One link against one region: ``value(q) = min_s sd(p(q, s)) - clearance``, negative where
+    the link (dilated by its radius) enters the region (for the goal: the tip inside it).
+
+    The region's sd is convex and 1-Lipschitz, so sd of the region dilated by r is sd - r, and the
+    link touches the open region dilated by its radius exactly when ``value < 0``.
+    """
+
+    def __init__(self, shape: _Shape, link: _Link) -> None:
+        self.shape, self.link, self.clearance = shape, link, link.radius
+
+    def value(self, q: np.ndarray) -> np.ndarray:
+        p0, p1 = self.link.ends(q)
+        if self.link.point:
+            return self.shape.sd(p0) - self.clearance
+        return self.shape.segment_sd(p0, p1)[0] - self.clearance
+
+    def _witness(self, q: np.ndarray) -> np.ndarray:
+        """(...) where on the link (s) its least sd lies."""
+        p0, p1 = self.link.ends(q)
+        return self.shape.segment_sd(p0, p1)[1]
+
+    def _phi(self, q: np.ndarray, s: np.ndarray) -> np.ndarray:
+        p0, p1 = self.link.ends(q)
+        return self.shape.sd(p0 + s[..., None] * (p1 - p0))
+
+    def cell_bounds(self, centres: np.ndarray, half: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of ``value`` over the boxes of half-widths ``half`` around centres.
+
+        Per s, p(c + D, s) lies within ``M(half) / 2`` of its linearisation p(c, s) + J(c, s) D,
+        which is bilinear in (s, D): over the box and s in [0, 1] it lies in the hull of its eight
+        vertices. So (lower) sd >= u . x - support(u) for any unit u, at the least over those
+        vertices, less the remainder; and (upper) value <= sd(p(q, s*)) - clearance for the s*
+        of the centre, whose linearisation is convex in D (its largest sd is at a corner).
+        """
+        remainder = 0.5 * float(self.link.curvature(half))
+        signs = [np.array([sx, sy]) for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]
+        if self.link.point:
+            p = self.link.at(centres, 0)
+            jac = self.link.jacobian(centres, 0)
+            s = self.shape.sd(p)
+            g = np.einsum("...ij,...i->...j", jac, self.shape.grad(p))
+            lower = s - np.abs(g) @ half - remainder
+            upper = np.full(s.shape, -np.inf)
+            for sign in signs:
+                upper = np.maximum(upper, self.shape.sd(p + np.einsum("...ij,j->...i", jac, sign * half)))
+        else:
+            p0, p1 = self.link.ends(centres)
+            j0, j1 = self.link.jacobian(centres, 0), self.link.jacobian(centres, 1)
+            star = self.shape.segment_sd(p0, p1)[1]
+            ps = p0 + star[..., None] * (p1 - p0)
+            js = j0 + star[..., None, None] * (j1 - j0)
+            u = self.shape.grad(ps)
+            least = np.full(ps.shape[:-1], np.inf)
+            upper = np.full(ps.shape[:-1], -np.inf)
+            for sign in signs:
+                for p, jac in ((p0, j0), (p1, j1)):
+                    least = np.minimum(least, _dot(u, p + np.einsum("...ij,j->...i", jac, sign * half)))
+                upper = np.maximum(upper, self.shape.sd(ps + np.einsum("...ij,j->...i", js, sign * half)))
+            # a unit u only (the core of a disc or capsule has grad 0): else no bound
+            lower = np.where(np.linalg.norm(u, axis=-1) > 0.5, least - self.shape.support(u), -np.inf) - remainder
+        return lower - self.clearance - tol, upper - self.clearance + remainder + tol
+
+    def clear(self, x0: np.ndarray, x1: np.ndarray, tol: float) -> np.ndarray:
+        """(N,) whether the link certainly keeps out along each straight piece x0-x1 (N, 2).
+
+        Per s the curve p(x(t), s) lies within ``M(x1 - x0) / 8`` of its chord, whose points
+        (1 - t) p(x0, s) + t p(x1, s) are bilinear in (s, t): in the hull of the four ends.
+        """
+        need = self.link.curvature(x1 - x0) / 8 + tol + self.clearance
+        a0, a1 = self.link.ends(x0)
+        b0, b1 = self.link.ends(x1)
+        if self.link.point:
+            return self.shape.chord_distance(a0, b0) > need
+        # First a cheaper bound: a hull point (1 - t) A + t B (A on the link at x0, B at x1, the
+        # same s) lies within t D of A and (1 - t) D of B, D = the ends' largest move, so its
+        # distance is at least max(dA - t D, dB - (1 - t) D) >= (dA + dB - D) / 2.
+        da, db = self.shape.chord_distance(a0, a1), self.shape.chord_distance(b0, b1)
+        move = np.maximum(np.linalg.norm(b0 - a0, axis=-1), np.linalg.norm(b1 - a1, axis=-1))
+        ok = (da + db - move) / 2 > need
+        rest = np.flatnonzero(~ok)
+        if len(rest):
+            quad = np.stack([a0[rest], a1[rest], b1[rest], b0[rest]], axis=-2)
+            ok[rest] = self.shape.hull_distance(quad) > need[rest]
+        return ok
+
+    def deep(self, x0: np.ndarray, x1: np.ndarray, tol: float) -> np.ndarray:
+        """(N,) whether the link certainly stays inside along each straight piece x0-x1: one point
+        of it (one s, tried at the ends' and the middle's witnesses) lies deeper than
+        ``M(x1 - x0) / 8`` at both ends, so deeper than 0 all along (sd is convex on the chord)."""
+        need = self.link.curvature(x1 - x0) / 8 + tol - self.clearance
+        if self.link.point:
+            return (self.shape.sd(self.link.at(x0, 0)) < -need) & (self.shape.sd(self.link.at(x1, 0)) < -need)
+        out = np.zeros(len(x0), dtype=bool)
+        for s in (self._witness(x0), self._witness(x1), self._witness(0.5 * (x0 + x1))):
+            out |= (self._phi(x0, s) < -need) & (self._phi(x1, s) < -need)
+        return out
+
+
+def _mujoco_links(robot: Any, kin: _Kinematics) -> list[_Link]:
+    """Every geom of the arm (the bodies its two planning joints move) as a link, from ``robot.model``.
+
+    The geometry is read from MuJoCo's own forward kinematics at q = 0 (``mj_kinematics``: the
+    joints' anchors and axes, the geoms' frames and sizes) and then checked against it on probe
+    states; the fingertip chain of ``kin`` must share the base and the first link.
+
+    Raises:
+        ConfigurationError: the robot has no model, a joint is not a planar hinge about +z, a geom
+            is not a sphere or a capsule in the plane, another joint moves the arm, or the closed
+            form disagrees with MuJoCo.
+    """
+    import mujoco
+
+    model = getattr(robot, "model", None)
+    names = tuple(getattr(robot, "state_names", ()))
+    if not isinstance(model, mujoco.MjModel) or len(names) != 2:
+        raise ConfigurationError(
+            f"grid_optimal_path(links=True) reads the arm's geoms from a MuJoCo model (robot.model) and its "
+            f"two joints (robot.state_names); {type(robot).__name__} has none: pass links=False for the fingertip"
+        )
+    try:
+        joints = [model.joint(n) for n in names]
+    except KeyError as exc:
+        raise ConfigurationError(f"robot.model has no joint named in {names}: {exc}") from None
+    ids = [int(j.id) for j in joints]
+    for j in joints:
+        if int(j.type[0]) != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ConfigurationError(f"joint {j.name!r} must be a hinge for the planar arm's optimum")
+    bodies = [int(j.bodyid[0]) for j in joints]
+
+    def below(body: int, top: int) -> bool:
+        while body > 0:
+            if body == top:
+                return True
+            body = int(model.body_parentid[body])
+        return False
+
+    if not below(bodies[1], bodies[0]):
+        raise ConfigurationError(f"joint {names[1]!r} must move a body below joint {names[0]!r}'s")
+    for jid in range(model.njnt):
+        if jid not in ids and below(int(model.jnt_bodyid[jid]), bodies[0]):
+            raise ConfigurationError(
+                f"joint {model.joint(jid).name!r} also moves the arm; the link-aware optimum knows two joints"
+            )
+    adr = np.array([int(j.qposadr[0]) for j in joints])
+    data = mujoco.MjData(model)
+
+    def forward(q: np.ndarray) -> None:
+        data.qpos[:] = model.qpos0
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+
+    geoms = [g for g in range(model.ngeom) if below(int(model.geom_bodyid[g]), bodies[0])]
+    if not geoms:
+        raise ConfigurationError("the arm has no geoms below its first joint")
+
+    def axis_ends(g: int) -> np.ndarray:
+        """(2, 3) the ends of geom g's segment (a sphere: its centre twice), world frame."""
+        centre = data.geom_xpos[g]
+        if int(model.geom_type[g]) == mujoco.mjtGeom.mjGEOM_SPHERE:
+            return np.stack([centre, centre])
+        half = float(model.geom_size[g][1]) * data.geom_xmat[g].reshape(3, 3)[:, 2]
+        return np.stack([centre - half, centre + half])
+
+    forward(np.zeros(2))
+    for jid in ids:
+        if not np.allclose(data.xaxis[jid], [0, 0, 1], atol=1e-9):
+            raise ConfigurationError(f"joint {model.joint(jid).name!r} must turn about +z (the arm's plane)")
+    base, elbow = data.xanchor[ids[0]][:2].copy(), data.xanchor[ids[1]][:2].copy()
+    scale = 1.0 + float(np.max(np.abs(data.xanchor[ids])))
+    tol = 1e-9 * scale
+    if not (np.allclose(base, kin.base, atol=tol) and np.allclose(elbow - base, kin.links[0], atol=tol)):
+        raise ConfigurationError(
+            f"the workspace chain of {type(robot).__name__} (base {kin.base}, first link {kin.links[0]}) is not "
+            f"MuJoCo's (shoulder at {base}, wrist at {elbow})"
+        )
+    links = []
+    for g in geoms:
+        kind = int(model.geom_type[g])
+        if kind not in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE):
+            raise ConfigurationError(
+                f"geom {model.geom(g).name!r} of the arm is neither a sphere nor a capsule; "
+                "the link-aware optimum knows those (pass links=False for the fingertip only)"
+            )
+        ends = axis_ends(g)
+        if abs(ends[1, 2] - ends[0, 2]) > 1e-9 * scale:
+            raise ConfigurationError(f"geom {model.geom(g).name!r} of the arm must lie in the plane")
+        if below(int(model.geom_bodyid[g]), bodies[1]):
+            u, v = np.stack([elbow - base] * 2), ends[:, :2] - elbow
+        else:
+            u, v = ends[:, :2] - base, np.zeros((2, 2))
+        links.append(_Link(model.geom(g).name, float(model.geom_size[g][0]), base, u, v))
+    # the closed form against MuJoCo's forward kinematics on probe states
+    rng = np.random.default_rng(0)
+    low, high = np.asarray(robot.space.low, float), np.asarray(robot.space.high, float)
+    for q in np.concatenate([np.zeros((1, 2)), low + rng.random((12, 2)) * (high - low)]):
+        forward(q)
+        for g, link in zip(geoms, links, strict=True):
+            ends = axis_ends(g)
+            mine = np.stack([link.at(q, 0), link.at(q, 1)])
+            if not np.allclose(mine, ends[:, :2], rtol=0, atol=1e-9 * scale):
+                raise ConfigurationError(
+                    f"the closed-form kinematics of geom {model.geom(g).name!r} disagrees with MuJoCo's at q = {q}"
+                )
+    return links
 
 
 # -- polygons ------------------------------------------------------------------------------------
@@ -471,7 +888,7 @@ class _Graph(NamedTuple):
 class _Problem:
     """The lattice, the regions and the certificates of one robot at one resolution."""
 
-    def __init__(self, robot: Any, cells: Any) -> None:
+    def __init__(self, robot: Any, cells: Any, links: bool = True) -> None:
         space = getattr(robot, "space", None)
         if space is None or space.dim != 2:
             raise ConfigurationError(
@@ -483,8 +900,11 @@ class _Problem:
         self.robot = robot
         self.space = space
         self.kin = _Kinematics(robot)
-        self.hazards = [_Shape(r) for r in robot.hazards]
-        self.goal = _Shape(robot.goal)
+        tip = _Link.tip(self.kin)
+        #: the parts of the robot that a hazard must not touch: every geom of the arm, or the tip
+        self.links = _mujoco_links(robot, self.kin) if links and not self.kin.identity else [tip]
+        self.hazards = [_Constraint(_Shape(r), link) for r in robot.hazards for link in self.links]
+        self.goal = _Constraint(_Shape(robot.goal), tip)
         self.low = np.asarray(space.low, dtype=float)
         self.high = np.asarray(space.high, dtype=float)
         self.wrap = np.asarray(space.wrap, dtype=bool)
@@ -508,13 +928,14 @@ class _Problem:
         self.tips = self.kin.tip(self.samples)
         self.r = 0.5 * float(np.hypot(*self.h))
         #: the curvature bound over any lattice chord no longer than a cell's diagonal
-        unit_max = self.kin.l1 + 2 * self.kin.l2
+        unit_max = max(link.unit for link in [tip, *self.links])
+        lipschitz = max(link.lipschitz for link in [tip, *self.links])
         self.delta0 = unit_max * (2 * self.r) ** 2 / 8
         self.tol = 1e-10 * (1.0 + float(np.max(np.abs(self.tips))))
         self.eps = 1e-9 * float(self.h.min())
         #: depth of the inner polygons, and clearance of the outer ones (workspace units)
         self.inner_level = -(1.01 * self.delta0 + 4 * self.tol)
-        self.outer_level = max(4 * self.delta0, 0.25 * float(self.h.min()) * self.kin.lipschitz) + 4 * self.tol
+        self.outer_level = max(4 * self.delta0, 0.25 * float(self.h.min()) * lipschitz) + 4 * self.tol
 
     # -- lattice helpers ---------------------------------------------------------------------
 
@@ -524,20 +945,11 @@ class _Problem:
         period = np.where(self.wrap, self.period, 1.0)
         return np.where(self.wrap, d - period * np.floor(d / period + 0.5), d)
 
-    def cell_bounds(self, centres: np.ndarray, half: np.ndarray, shape: _Shape) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds of sd(f(q)) over the boxes of half-widths ``half`` around centres."""
-        p = self.kin.tip(centres)
-        jac = self.kin.jacobian(centres)
-        s = shape.sd(p)
-        g = np.einsum("...ij,...i->...j", jac, shape.grad(p))
-        remainder = 0.5 * float(self.kin.curvature(half))
-        lower = s - np.abs(g) @ half - remainder
-        upper = np.full(s.shape, -np.inf)
-        for sx in (-1.0, 1.0):
-            for sy in (-1.0, 1.0):
-                corner = p + np.einsum("...ij,j->...i", jac, np.array([sx, sy]) * half)
-                upper = np.maximum(upper, shape.sd(corner))
-        return lower - self.tol, upper + remainder + self.tol
+    def cell_bounds(
+        self, centres: np.ndarray, half: np.ndarray, constraint: _Constraint
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of the constraint's value over the boxes of half-widths ``half``."""
+        return constraint.cell_bounds(centres, half, self.tol)
 
     # -- certificates --------------------------------------------------------------------------
 
@@ -562,11 +974,9 @@ class _Problem:
                 break
             x0 = a[seg] + t0[:, None] * d[seg]
             x1 = a[seg] + t1[:, None] * d[seg]
-            p0, p1 = self.kin.tip(x0), self.kin.tip(x1)
-            need = self.kin.curvature((t1 - t0)[:, None] * d[seg]) / 8 + self.tol
             good = np.ones(len(seg), dtype=bool)
-            for shape in self.hazards:
-                good &= shape.chord_distance(p0, p1) > need
+            for constraint in self.hazards:
+                good &= constraint.clear(x0, x1, self.tol)
             bad = ~good
             if not bad.any():
                 break
@@ -574,7 +984,8 @@ class _Problem:
                 ok[seg[bad]] = False
                 break
             # a piece whose end lies inside a hazard can never pass: give up on its segment now
-            hopeless = bad & ((self.sd_min(p0) <= 0) | (self.sd_min(p1) <= 0))
+            hopeless = bad.copy()
+            hopeless[bad] = (self.value_min(x0[bad]) <= 0) | (self.value_min(x1[bad]) <= 0)
             ok[seg[hopeless]] = False
             bad &= ok[seg]
             mid = 0.5 * (t0 + t1)
@@ -594,25 +1005,48 @@ class _Problem:
                 ok &= (q[:, k] >= self.low[k] - slack) & (q[:, k] <= self.high[k] + slack)
         return ok
 
-    def sd_min(self, tips: np.ndarray) -> np.ndarray:
-        return np.min([h.sd(tips) for h in self.hazards], axis=0)
+    def value_min(self, q: np.ndarray) -> np.ndarray:
+        return np.min([c.value(q) for c in self.hazards], axis=0)
 
-    def certify_inside(self, a: np.ndarray, b: np.ndarray, shape: _Shape) -> np.ndarray:
-        """(N,) whether each segment a-b lies certainly inside the (open) region ``shape``."""
+    def certify_inside(self, a: np.ndarray, b: np.ndarray, shape: _Constraint) -> np.ndarray:
+        """(N,) whether each segment a-b lies certainly inside the (open) preimage of ``shape``:
+        pieces of at most a cell's diagonal, halved (links only) where a piece does not pass."""
+        ok = np.ones(len(a), dtype=bool)
         d = b - a
         length = np.linalg.norm(d, axis=1)
         pieces = np.maximum(1, np.ceil(length / (2 * self.r)).astype(int))
-        seg = np.repeat(np.arange(len(a)), pieces + 1)
-        offset = np.arange(len(seg)) - np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
-        x = a[seg] + (offset / pieces[seg])[:, None] * d[seg]
-        need = self.kin.curvature(d / pieces[:, None]) / 8 + self.tol
-        deep = shape.sd(self.kin.tip(x)) < -need[seg]
-        return np.logical_and.reduceat(deep, np.cumsum(pieces + 1) - (pieces + 1))
+        seg = np.repeat(np.arange(len(a)), pieces)
+        offset = np.arange(len(seg)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+        t0 = offset / pieces[seg]
+        t1 = (offset + 1) / pieces[seg]
+        max_depth = 0 if shape.link.point else _INSIDE_DEPTH
+        for depth in range(max_depth + 1):
+            if not len(seg):
+                break
+            x0 = a[seg] + t0[:, None] * d[seg]
+            x1 = a[seg] + t1[:, None] * d[seg]
+            bad = ~shape.deep(x0, x1, self.tol)
+            if not bad.any():
+                break
+            if depth == max_depth:
+                ok[seg[bad]] = False
+                break
+            hopeless = bad.copy()
+            hopeless[bad] = (shape.value(x0[bad]) >= 0) | (shape.value(x1[bad]) >= 0)
+            ok[seg[hopeless]] = False
+            bad &= ok[seg]
+            mid = 0.5 * (t0 + t1)
+            seg, t0, t1 = (
+                np.concatenate([seg[bad], seg[bad]]),
+                np.concatenate([t0[bad], mid[bad]]),
+                np.concatenate([mid[bad], t1[bad]]),
+            )
+        return ok
 
     # -- polygons ------------------------------------------------------------------------------
 
     def polygons(
-        self, shape: _Shape, values: np.ndarray, *, inner: bool, extra: np.ndarray | None = None
+        self, shape: _Constraint, values: np.ndarray, *, inner: bool, extra: np.ndarray | None = None
     ) -> list[_Polygon]:
         """Simple polygons traced round the sampled preimage of ``shape``.
 
@@ -655,20 +1089,20 @@ class _Problem:
         return out
 
     def _crossings(
-        self, a: np.ndarray, b: np.ndarray, shape: _Shape, level: float, inner: bool, virtual: np.ndarray
+        self, a: np.ndarray, b: np.ndarray, shape: _Constraint, level: float, inner: bool, virtual: np.ndarray
     ) -> np.ndarray:
         """Points on the lattice steps a -> b (a inside at ``level``): inner, the last point found
         still below it; outer, the first point found at or above it (b where a is not below)."""
         lo, hi = np.zeros(len(a)), np.ones(len(a))
-        fa = shape.sd(self.kin.tip(a)) - level
-        fb = shape.sd(self.kin.tip(b)) - level
+        fa = shape.value(a) - level
+        fb = shape.value(b) - level
         search = (fa < 0) & (fb >= 0) & ~virtual
         idx = np.flatnonzero(search)
         for _ in range(40):
             if not len(idx):
                 break
             mid = 0.5 * (lo[idx] + hi[idx])
-            f = shape.sd(self.kin.tip(a[idx] + mid[:, None] * (b[idx] - a[idx]))) - level
+            f = shape.value(a[idx] + mid[:, None] * (b[idx] - a[idx])) - level
             below = f < 0
             lo[idx] = np.where(below, mid, lo[idx])
             hi[idx] = np.where(below, hi[idx], mid)
@@ -791,10 +1225,15 @@ class _Problem:
         half = self.h / 2
         blocked = np.zeros(len(centres), dtype=bool)
         self.hazard_cells = []
+        active = []
         for shape in self.hazards:
             low, high = self.cell_bounds(centres, half, shape)
+            if not np.any(low <= 0):
+                continue  # certified clear on every cell (they cover the space): it never binds
+            active.append(shape)
             self.hazard_cells.append(low)
             blocked |= high < 0
+        self.hazards = active
         goal_low, goal_high = self.cell_bounds(centres, half, self.goal)
         self.goal_cells = (goal_low, goal_high)
         maybe_goal = goal_low <= 0
@@ -831,7 +1270,7 @@ class _Problem:
         """A certified feasible path (K, 2) in unwrapped coordinates, from the start into the goal."""
         polygons = []
         for shape, low in zip(self.hazards, self.hazard_cells, strict=True):
-            values = shape.sd(self.tips)
+            values = shape.value(self.samples)
             polygons += self.polygons(shape, values, inner=False, extra=(low <= 0).reshape(values.shape))
         goal_polys = self.goal_polygons()
         if not goal_polys:
@@ -919,18 +1358,18 @@ class _Problem:
 
     def goal_polygons(self) -> list[_Polygon]:
         if not hasattr(self, "_goal_polys"):
-            self._goal_polys = self.polygons(self.goal, self.goal.sd(self.tips), inner=True)
+            self._goal_polys = self.polygons(self.goal, self.goal.value(self.samples), inner=True)
         return self._goal_polys
 
     def _in_goal(self, q: np.ndarray) -> np.ndarray:
-        return self.goal.sd(self.kin.tip(q)) < -self.tol
+        return self.goal.value(q) < -self.tol
 
     def _first_entry(self, p: np.ndarray, e: np.ndarray) -> np.ndarray:
         """(N, 2) the first point found inside the goal on each segment p -> e (e inside)."""
         samples = 64
         t = np.linspace(0, 1, samples + 1)
         x = p[:, None, :] + t[None, :, None] * (e - p)[:, None, :]
-        inside = self.goal.sd(self.kin.tip(x)) < -self.tol
+        inside = self.goal.value(x) < -self.tol
         inside[:, -1] = True
         first = np.argmax(inside, axis=1)
         lo = t[np.maximum(first - 1, 0)]
@@ -1057,7 +1496,7 @@ class _Problem:
         samples = 128
         t = np.linspace(0, 1, samples + 1)
         x = p[None, None, :] + t[None, :, None] * (far - p)[:, None, :]
-        inside = self.goal.sd(self.kin.tip(x)) < -self.tol
+        inside = self.goal.value(x) < -self.tol
         seen = inside.any(axis=1)
         out = np.full(far.shape, np.nan)
         rows = np.flatnonzero(seen)
@@ -1071,7 +1510,7 @@ class _Problem:
         """The relaxed problem's optimum: no longer than the true one (see the module docstring)."""
         polygons = []
         for shape in self.hazards:
-            polygons += self.polygons(shape, shape.sd(self.tips), inner=True)
+            polygons += self.polygons(shape, shape.value(self.samples), inner=True)
         half = upper_length + 2 * float(self.h.max())
         lifted = self.lifted(polygons, self.start, half)
         kept = []
@@ -1229,7 +1668,7 @@ class _Problem:
         return self.space.normalize(np.array(out))
 
 
-def grid_optimal_path(robot: Any, cells: int | Sequence[int] = DEFAULT_CELLS) -> OptimalPath:
+def grid_optimal_path(robot: Any, cells: int | Sequence[int] = DEFAULT_CELLS, *, links: bool = True) -> OptimalPath:
     """The shortest hazard-free path of a 2-D robot from its start to its goal, bracketed.
 
     See the module docstring for the method and why both bounds hold.
@@ -1241,6 +1680,10 @@ def grid_optimal_path(robot: Any, cells: int | Sequence[int] = DEFAULT_CELLS) ->
         cells: lattice samples along the state space's longest axis (the others in proportion),
             or a pair (samples per axis), each in [16, 4096]. The error bound shrinks roughly
             as 1/cells; the time grows roughly as cells.
+        links: whether every geom of the arm must keep out of the hazards (read from
+            ``robot.model``, MuJoCo; the default, as the robots' hazard test counts every geom),
+            or only the workspace point (the fingertip: the original reference). The goal is
+            always the workspace point's. Nothing changes for a point robot.
 
     Returns:
         An OptimalPath: ``path`` (K, 2) a feasible path in normalised states (every straight
@@ -1251,14 +1694,20 @@ def grid_optimal_path(robot: Any, cells: int | Sequence[int] = DEFAULT_CELLS) ->
     Raises:
         ConfigurationError: the state space is not 2-D, the workspace map or a region is not one
             this handles, ``cells`` is not valid, the start lies inside a hazard, the goal cannot
-            be reached, or no path could be certified at this resolution (raise ``cells``).
+            be reached, or no path could be certified at this resolution (raise ``cells``); with
+            ``links``, the robot has no MuJoCo model, or its arm is not a planar chain of
+            capsules and spheres that MuJoCo's forward kinematics confirms.
     """
-    problem = _Problem(robot, cells)
-    code = int(robot.classify(problem.start[None])[0])
-    if code == Terminal.HAZARD:
-        raise ConfigurationError(f"the start {tuple(problem.start.tolist())} lies inside a hazard; move it")
-    if code == Terminal.GOAL:
-        return OptimalPath(problem.start[None], 0.0, 0.0, True)
+    problem = _Problem(robot, cells, links)
+    start = problem.start[None]
+    touching = [c.link.name for c in problem.hazards if c.value(start)[0] < 0]
+    if touching:
+        what = "the fingertip" if not links or problem.kin.identity else f"the arm's {', '.join(sorted(set(touching)))}"
+        raise ConfigurationError(
+            f"the start {tuple(problem.start.tolist())} lies inside a hazard ({what} touches one); move it"
+        )
+    if problem.goal.value(start)[0] < 0:
+        return OptimalPath(start, 0.0, 0.0, True)
     problem.reachable()
     path = problem.upper()
     length = _length(path)

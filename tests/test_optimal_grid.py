@@ -10,10 +10,15 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import Delaunay
 
-from rrtpi_mj.domains import Box, Disc, PuddleWorld, Reacher, StateSpace, Terminal
+from rrtpi_mj.domains import Box, Capsule, Disc, PuddleWorld, Reacher, StateSpace, Terminal
+from rrtpi_mj.domains.reacher import reacher_xml_path
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.optimal import OptimalPath, optimal_path
 from rrtpi_mj.optimal_grid import DEFAULT_CELLS, grid_optimal_path
@@ -115,16 +120,22 @@ def test_wrap_the_short_way_crosses_the_shoulder_seam():
     assert around.error_bound < 0.05
 
 
-#: where the presets' optima lie: the intersection of the brackets measured at 256 to 1024 cells
+#: where the presets' optima lie: the intersection of the brackets measured at 256 to 1024 cells,
+#: for the fingertip alone (links=False) and for every link of the arm (the default)
 OPTIMA = {"easy": (2.27597, 2.27732), "hard": (2.75084, 2.75163)}
+LINK_OPTIMA = {"easy": (2.43838, 2.43933), "hard": (2.93, 2.94)}  # hard: placeholder
 
 
-def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice():
-    for preset, (low, high) in OPTIMA.items():
+@pytest.mark.parametrize("links", [False, True], ids=["fingertip", "links"])
+def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice(links):
+    for preset, (low, high) in (LINK_OPTIMA if links else OPTIMA).items():
         arm = Reacher.preset(preset)
-        coarse, fine = grid_optimal_path(arm, 96), grid_optimal_path(arm, 256)
+        coarse, fine = grid_optimal_path(arm, 96, links=links), grid_optimal_path(arm, 256, links=links)
         for best in (coarse, fine):
-            assert_feasible(arm, best)
+            if links:
+                assert_link_free(arm, best)
+            else:
+                assert_feasible(arm, best)
             assert best.lower_bound <= high + SLACK and low <= best.length + SLACK
         assert fine.error_bound < coarse.error_bound
         assert fine.error_bound < 0.015
@@ -134,18 +145,23 @@ def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice():
 
 def test_a_pair_of_cells_and_the_dispatch(monkeypatch):
     arm = Reacher.preset("hard")
-    best = optimal_path(arm, cells=(96, 86))
-    assert isinstance(best, OptimalPath)
-    low, high = OPTIMA["hard"]
-    assert best.lower_bound <= high + SLACK and low <= best.length + SLACK
-    # optimal_path sends a robot with a workspace map to grid_optimal_path at DEFAULT_CELLS
+    for links, optima in ((False, OPTIMA), (True, LINK_OPTIMA)):
+        best = optimal_path(arm, cells=(96, 86), links=links)
+        assert isinstance(best, OptimalPath)
+        low, high = optima["hard"]
+        assert best.lower_bound <= high + SLACK and low <= best.length + SLACK
+    # optimal_path sends a robot with a workspace map to grid_optimal_path at DEFAULT_CELLS, every link
     import rrtpi_mj.optimal_grid as grid
 
     calls = []
-    monkeypatch.setattr(grid, "grid_optimal_path", lambda robot, cells: calls.append((robot, cells)) or best)
-    assert optimal_path(arm) is best
-    assert calls == [(arm, DEFAULT_CELLS)]
-    # and a point robot still gets the exact visibility graph
+    def fake(robot, cells, links):
+        calls.append((robot, cells, links))
+        return best
+
+    monkeypatch.setattr(grid, "grid_optimal_path", fake)
+    assert optimal_path(arm) is best and optimal_path(arm, links=False) is best
+    assert calls == [(arm, DEFAULT_CELLS, True), (arm, DEFAULT_CELLS, False)]
+    # and a point robot still gets the exact visibility graph (it is its own only link)
     paper = optimal_path(PuddleWorld.preset("paper", controller="kinematic"))
     assert paper.exact and paper.length == pytest.approx(math.hypot(40, 50) + 50)
 
@@ -198,3 +214,254 @@ def test_errors():
     walled.hazards = (wall,)
     with pytest.raises(ConfigurationError, match="cannot be reached"):
         grid_optimal_path(walled, 64)
+
+
+# -- every link of the arm counts (links=True) ---------------------------------------------------
+#
+# The truths: the arm's geoms as dm_control's reacher.xml draws them (checked against MuJoCo's own
+# forward kinematics below), exact planar segment-to-region distances written here, dense
+# sampling of the returned paths, and a brute-force Dijkstra on a joint lattice.
+
+#: dm_control's reacher.xml: the arm capsule 0 -> .12, the hand capsule 0 -> .1 from the elbow at
+#: .12, the finger sphere .12 from the elbow; every radius .01
+ARM, HAND, FINGER, RADIUS = 0.12, 0.10, 0.12, 0.01
+
+
+def arm_points(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The shoulder, the elbow, the hand capsule's far end and the finger, (..., 2) each."""
+    q = np.asarray(q, dtype=float)
+    first, second = q[..., 0], q[..., 0] + q[..., 1]
+    d1 = np.stack([np.cos(first), np.sin(first)], axis=-1)
+    d2 = np.stack([np.cos(second), np.sin(second)], axis=-1)
+    return np.zeros_like(d1), ARM * d1, ARM * d1 + HAND * d2, ARM * d1 + FINGER * d2
+
+
+def point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = b - a
+    dd = np.sum(d * d, axis=-1)
+    t = np.clip(np.sum((p - a) * d, axis=-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - a - t[..., None] * d, axis=-1)
+
+
+def segment_segment(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    o1, o2, o3, o4 = cross(b - a, c - a), cross(b - a, d - a), cross(d - c, a - c), cross(d - c, b - c)
+    crossing = (o1 * o2 < 0) & (o3 * o4 < 0)
+    ends = np.minimum(
+        np.minimum(point_segment(a, c, d), point_segment(b, c, d)),
+        np.minimum(point_segment(c, a, b), point_segment(d, a, b)),
+    )
+    return np.where(crossing, 0.0, ends)
+
+
+def segment_region(a: np.ndarray, b: np.ndarray, region) -> np.ndarray:
+    """The exact distance from the closed segments a-b (..., 2) to the region's closure."""
+    if isinstance(region, Disc):
+        return np.maximum(point_segment(np.asarray(region.center), a, b) - region.radius, 0.0)
+    if isinstance(region, Capsule):
+        c, d = (np.broadcast_to(np.asarray(x, dtype=float), a.shape) for x in (region.a, region.b))
+        return np.maximum(segment_segment(a, b, c, d) - region.radius, 0.0)
+    lo, hi = np.asarray(region.lo), np.asarray(region.hi)
+    corners = [np.array(c, dtype=float) for c in ((lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1]))]
+    sides = [(corners[k], corners[(k + 1) % 4]) for k in range(4)]
+    dist = np.min([segment_segment(a, b, *(np.broadcast_to(x, a.shape) for x in side)) for side in sides], axis=0)
+    inside = np.all((a >= lo) & (a <= hi), axis=-1)  # a segment inside the box crosses no side
+    return np.where(inside, 0.0, dist)
+
+
+def link_hazard(q: np.ndarray, obstacles, links: bool = True) -> np.ndarray:
+    """Whether each state's arm (a link closer than its radius to an obstacle), or with
+    links=False its fingertip point (inside an obstacle), touches an obstacle."""
+    base, elbow, hand_end, finger = arm_points(q)
+    out = np.zeros(np.shape(q)[:-1], dtype=bool)
+    for region in obstacles:
+        if links:
+            for a, b in ((base, elbow), (elbow, hand_end), (finger, finger)):
+                out |= segment_region(a, b, region) < RADIUS
+        else:
+            out |= region.contains(finger.reshape(-1, 2)).reshape(out.shape)
+    return out
+
+
+def fingertip_in(q: np.ndarray, robot) -> np.ndarray:
+    return np.linalg.norm(arm_points(q)[3] - robot.target, axis=-1) < robot.target_radius
+
+
+def lattice_optimum(robot, links: bool = True, cells: tuple[int, int] = (360, 320)) -> float:
+    """Brute force: Dijkstra over the free states of a joint lattice, 16-connected (a knight's
+    move also needs its midpoint free), the shoulder periodic; then the route pulled tight
+    (each vertex joined to the farthest later one whose straight segment, sampled every 2e-3 rad,
+    stays free). Not certified: a measure of the optimum to within the lattice's resolution."""
+    n0, n1 = cells
+    wrist = float(robot.space.high[1])
+    h = np.array([2 * np.pi / n0, 2 * wrist / n1])
+    grid = np.stack(np.meshgrid(-np.pi + h[0] * np.arange(n0), -wrist + h[1] * np.arange(n1 + 1), indexing="ij"), -1)
+    free = ~link_hazard(grid, robot.hazards, links)
+    index = np.arange(free.size).reshape(free.shape)
+    i, j = np.meshgrid(np.arange(n0), np.arange(n1 + 1), indexing="ij")
+    rows, cols, weights = [], [], []
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1), (2, 1), (1, 2), (2, -1), (1, -2)):
+        i2, j2 = (i + di) % n0, j + dj
+        ok = (j2 >= 0) & (j2 <= n1)
+        j2 = np.clip(j2, 0, n1)
+        ok &= free & free[i2, j2]
+        if 2 in (abs(di), abs(dj)):
+            ok &= ~link_hazard(grid + 0.5 * h * (di, dj), robot.hazards, links)
+        rows.append(index[ok])
+        cols.append(index[i2[ok], j2[ok]])
+        weights.append(np.full(int(ok.sum()), float(np.hypot(di * h[0], dj * h[1]))))
+    graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(free.size,) * 2)
+    start = np.rint((robot.start + [np.pi, wrist]) / h).astype(int) % [n0, n1 + 1]
+    source = int(index[start[0], start[1]])
+    dist, pred = dijkstra(graph.tocsr(), directed=False, indices=source, return_predecessors=True)
+    goal = index[fingertip_in(grid, robot) & free]
+    node = int(goal[np.argmin(dist[goal])])
+    route = [node]
+    while route[-1] != source:
+        route.append(int(pred[route[-1]]))
+    states = np.unwrap(np.concatenate([robot.start[None], grid.reshape(-1, 2)[route[::-1]]]), axis=0, period=2 * np.pi)
+    kept, k = [states[0]], 0
+    while k < len(states) - 1:
+        far = k + 1
+        for m in range(k + 2, len(states)):
+            if link_hazard(dense_line(states[k], states[m]), robot.hazards, links).any():
+                break
+            far = m
+        kept.append(states[far])
+        k = far
+    return float(np.linalg.norm(np.diff(np.array(kept), axis=0), axis=1).sum())
+
+
+def dense_line(a: np.ndarray, b: np.ndarray, spacing: float = 2e-3) -> np.ndarray:
+    return a + np.linspace(0, 1, max(2, math.ceil(float(np.linalg.norm(b - a)) / spacing) + 1))[:, None] * (b - a)
+
+
+def assert_link_free(robot, best: OptimalPath, links: bool = True) -> None:
+    """The path starts at the start, no state sampled every 5e-4 rad along it touches an obstacle
+    (with every link, or the fingertip only), it ends with the fingertip inside the target."""
+    np.testing.assert_allclose(best.path[0], robot.space.normalize(robot.start), atol=1e-12)
+    states = dense(robot, best.path, 5e-4)
+    assert not link_hazard(states, robot.hazards, links).any(), "the path touches an obstacle"
+    assert fingertip_in(best.path[-1], robot), "the path ends in the goal"
+    assert best.lower_bound <= best.length and not best.exact
+
+
+def test_the_arm_geoms_match_mujoco_and_the_xml():
+    from rrtpi_mj.optimal_grid import _Kinematics, _mujoco_links
+
+    arm = Reacher.preset("easy")
+    links = {link.name: link for link in _mujoco_links(arm, _Kinematics(arm))}
+    assert sorted(links) == ["arm", "finger", "hand"]
+    assert all(link.radius == RADIUS for link in links.values())
+    q = np.random.default_rng(3).uniform([-np.pi, -2.7], [np.pi, 2.7], size=(20, 2))
+    base, elbow, hand_end, finger = arm_points(q)
+    for name, (a, b) in {"arm": (base, elbow), "hand": (elbow, hand_end), "finger": (finger, finger)}.items():
+        ends = np.stack([links[name].at(q, 0), links[name].at(q, 1)])
+        same = [np.abs(ends - np.stack(pair)).max() for pair in ((a, b), (b, a))]  # either way round
+        assert min(same) < 1e-12, name
+    # and MuJoCo's own forward kinematics of those states agrees with the XML's numbers
+    data = mujoco.MjData(arm.model)
+    for state, e, f in zip(q, elbow, finger, strict=True):
+        data.qpos[arm.qpos_adr] = state
+        mujoco.mj_kinematics(arm.model, data)
+        np.testing.assert_allclose(data.geom_xpos[arm.model.geom("finger").id][:2], f, atol=1e-12)
+        np.testing.assert_allclose(data.xpos[arm.model.body("hand").id][:2], e, atol=1e-12)
+
+
+def test_geometry_that_mujoco_contradicts_is_refused():
+    xml = reacher_xml_path()
+    odd = mujoco.MjSpec.from_file(xml)
+    odd.body("hand").add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.01, 0.01, 0.01], pos=[0.05, 0, 0])
+    arm = Reacher.preset("easy")
+    arm.model = odd.compile()
+    with pytest.raises(ConfigurationError, match="neither a sphere nor a capsule"):
+        grid_optimal_path(arm, 32)
+    assert grid_optimal_path(arm, 64, links=False).length > 0  # the fingertip alone needs no geoms
+    moved = mujoco.MjSpec.from_file(xml)
+    moved.body("hand").pos = [0.13, 0, 0]  # MuJoCo's elbow is no longer the robot's
+    arm.model = moved.compile()
+    with pytest.raises(ConfigurationError, match="not MuJoCo's"):
+        grid_optimal_path(arm, 32)
+
+
+def test_a_start_touched_by_the_hand_alone_is_refused_only_with_links():
+    # the start pose's hand capsule runs (0.12, 0) -> (0.208, 0.048); a disc 0.015 off its middle
+    base, elbow, hand_end, finger = arm_points(np.array([0.0, 0.5]))
+    mid = 0.5 * (elbow + hand_end) + 0.015 * np.array([-math.sin(0.5), math.cos(0.5)])
+    blocker = Disc(tuple(mid), 0.008)
+    assert link_hazard(np.array([0.0, 0.5]), [blocker]) and not link_hazard(np.array([0.0, 0.5]), [blocker], False)
+    arm = Reacher(start=(0.0, 0.5), target=(-0.15, 0.10), target_radius=0.05, obstacles=[blocker])
+    with pytest.raises(ConfigurationError, match="hand touches one"):
+        grid_optimal_path(arm, 64)
+    assert_link_free(arm, grid_optimal_path(arm, 64, links=False), links=False)
+
+
+def test_exact_segment_distances_against_dense_sampling():
+    from rrtpi_mj.optimal_grid import _Shape
+
+    rng = np.random.default_rng(7)
+    t = np.linspace(0, 1, 4001)
+    for region in (Disc((0.1, 0.2), 0.05), Capsule((0.0, 0.1), (0.1, 0.25), 0.03), Box((0.02, 0.15), (0.1, 0.22))):
+        shape = _Shape(region)
+        p0, p1 = rng.uniform(-0.05, 0.3, (300, 2)), rng.uniform(-0.05, 0.3, (300, 2))
+        value, where = shape.segment_sd(p0, p1)
+        sampled = region.signed_distance((p0[:, None] + t[None, :, None] * (p1 - p0)[:, None]).reshape(-1, 2))
+        sampled = sampled.reshape(len(p0), -1).min(axis=1)
+        assert np.all(value <= sampled + 1e-12) and np.all(sampled - value < 1e-4)
+        np.testing.assert_allclose(region.signed_distance(p0 + where[:, None] * (p1 - p0)), value, atol=1e-12)
+        np.testing.assert_allclose(shape.chord_distance(p0, p1), segment_region(p0, p1, region), atol=1e-12)
+        # the hull of four points: its distance is its edges' unless it holds the region (scipy's hull)
+        quads = rng.uniform(-0.05, 0.3, (300, 4, 2))
+        edges = np.min([segment_region(quads[:, i], quads[:, j], region) for i in range(4) for j in range(i + 1, 4)], 0)
+        inside = np.array([Delaunay(quad).find_simplex(shape.anchor()) >= 0 for quad in quads])
+        truth = np.where(inside, 0.0, edges)
+        assert inside.any() and (truth > 0).any()
+        np.testing.assert_allclose(shape.hull_distance(quads), truth, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def brackets():
+    """Both presets at 256 cells, every link and the fingertip alone."""
+    out = {}
+    for preset in ("easy", "hard"):
+        arm = Reacher.preset(preset)
+        out[preset] = arm, grid_optimal_path(arm, 256), grid_optimal_path(arm, 256, links=False)
+    return out
+
+
+@pytest.mark.parametrize("preset", ["easy", "hard"])
+def test_the_link_aware_optimum_is_link_free_and_longer(brackets, preset):
+    arm, links, tip = brackets[preset]
+    assert_link_free(arm, links)  # (a)
+    assert links.lower_bound <= links.length and links.error_bound < 0.01  # (b)
+    # (c) the fingertip's optimal path swings the hand through the obstacle (the fingertip itself
+    # never enters it), so the arm's optimum is longer than the fingertip's
+    assert_link_free(arm, tip, links=False)
+    assert link_hazard(dense(arm, tip.path, 5e-4), arm.hazards).any()
+    assert tip.length < links.lower_bound
+
+
+@pytest.mark.parametrize("preset", ["easy", "hard"])
+def test_the_bracket_holds_the_lattice_optimum(brackets, preset):
+    """(d) The pulled lattice route is feasible up to its sampling, so no shorter than the lower
+    bound (less 1e-3 for what sampling every 2e-3 rad can miss), and it converges from above with
+    the lattice (spacing 0.0175 rad): within 0.03 of the upper bound. The same for the fingertip."""
+    arm, links, tip = brackets[preset]
+    for best, flag in ((links, True), (tip, False)):
+        brute = lattice_optimum(arm, links=flag)
+        assert best.lower_bound - 1e-3 <= brute <= best.length + 0.03, (flag, best.lower_bound, brute, best.length)
+
+
+#: other region kinds across the hand's sweep (a box, a capsule), with the lattice truth
+@pytest.mark.parametrize(
+    "obstacle", [Box((0.02, 0.15), (0.10, 0.22)), Capsule((0.02, 0.17), (0.10, 0.20), 0.03)], ids=["box", "capsule"]
+)
+def test_boxes_and_capsules_against_the_lattice(obstacle):
+    arm = Reacher(start=(0.0, 0.5), target=(-0.15, 0.10), target_radius=0.05, obstacles=[obstacle])
+    best = grid_optimal_path(arm, 160)
+    assert_link_free(arm, best)
+    brute = lattice_optimum(arm)
+    assert best.lower_bound - 1e-3 <= brute <= best.length + 0.03
+    assert best.error_bound < 0.02
