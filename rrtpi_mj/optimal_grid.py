@@ -61,8 +61,11 @@ above carry over to g:
   ``sd_K(x) >= u . x - h_K(u)``. It lies inside it when the corners' largest sd at the
   centre's nearest s, plus ``M_L(w) / 2``, is below r.
 
-Every (obstacle, link) pair is a hazard of its own (its preimage traced into its own polygons;
-they may overlap, which the relaxation below allows); a pair that the cell test clears on every
+An obstacle's hazard is the union of its links' (``value`` the least of theirs; a cell or piece
+keeps out when it keeps out for every link, stays in when it stays in for one). The upper bound
+traces the union; the lower bound traces one polygon per (obstacle, link) pair (they overlap,
+which the relaxation below allows: a union's inner boundary would cut across the notches where
+two links' preimages cross, which lie outside both). A link that the cell test clears on every
 cell (e.g. the arm capsule, which cannot reach the presets' obstacle) is dropped.
 
 Upper bound: a path every segment of which is certified. The hazards' sampled preimages,
@@ -101,7 +104,7 @@ tolerance, 1e-10 relative), with links as with the fingertip; nothing is fitted 
 and ``exact`` is False. The gap shrinks roughly as 1/cells: on the reacher presets at the
 default 512 cells it is about 0.004 rad (easy) and 0.002 rad (hard) for the fingertip alone,
 for about 1.5 s of CPU time and 0.4 GB of memory, and about 0.002 rad for every link, for
-about 7 to 9 s (two (obstacle, link) pairs bind instead of one, each costlier to test).
+about 5 to 6.5 s (two links bind, the hand and the finger, each costlier to test).
 """
 
 from __future__ import annotations
@@ -495,6 +498,11 @@ class _Constraint:
 
     def __init__(self, shape: _Shape, link: _Link) -> None:
         self.shape, self.link, self.clearance = shape, link, link.radius
+        #: halvings of a piece before the inside certificate gives up on it
+        self.halvings = 0 if link.point else _INSIDE_DEPTH
+
+    def touching(self, q: np.ndarray) -> list[str]:
+        return [self.link.name] if self.value(q[None])[0] < 0 else []
 
     def value(self, q: np.ndarray) -> np.ndarray:
         p0, p1 = self.link.ends(q)
@@ -581,6 +589,47 @@ class _Constraint:
         out = np.zeros(len(x0), dtype=bool)
         for s in (self._witness(x0), self._witness(x1), self._witness(0.5 * (x0 + x1))):
             out |= (self._phi(x0, s) < -need) & (self._phi(x1, s) < -need)
+        return out
+
+
+class _Union:
+    """One obstacle against several links: its hazard is the union of theirs, ``value`` the least
+    of theirs. A cell bound is the least of theirs; a piece keeps out when it keeps out of each,
+    and stays in when it stays in one (so one polygon per obstacle traces the union)."""
+
+    def __init__(self, members: list[_Constraint]) -> None:
+        self.members = members
+        self.halvings = _INSIDE_DEPTH
+
+    def value(self, q: np.ndarray) -> np.ndarray:
+        return np.min([c.value(q) for c in self.members], axis=0)
+
+    def touching(self, q: np.ndarray) -> list[str]:
+        """The names of the links that touch the obstacle at state q (2,)."""
+        return [c.link.name for c in self.members if c.value(q[None])[0] < 0]
+
+    def cell_bounds(self, centres: np.ndarray, half: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+        bounds = [c.cell_bounds(centres, half, tol) for c in self.members]
+        return np.min([b[0] for b in bounds], axis=0), np.min([b[1] for b in bounds], axis=0)
+
+    def keep_active(self, lows: list[np.ndarray]) -> None:
+        """Drop the members whose cell lower bounds (one array each) clear every cell."""
+        self.members = [c for c, low in zip(self.members, lows, strict=True) if np.any(low <= 0)]
+
+    def clear(self, x0: np.ndarray, x1: np.ndarray, tol: float) -> np.ndarray:
+        out = np.ones(len(x0), dtype=bool)
+        for c in self.members:
+            rest = np.flatnonzero(out)
+            if len(rest):
+                out[rest] = c.clear(x0[rest], x1[rest], tol)
+        return out
+
+    def deep(self, x0: np.ndarray, x1: np.ndarray, tol: float) -> np.ndarray:
+        out = np.zeros(len(x0), dtype=bool)
+        for c in self.members:
+            rest = np.flatnonzero(~out)
+            if len(rest):
+                out[rest] = c.deep(x0[rest], x1[rest], tol)
         return out
 
 
@@ -903,7 +952,13 @@ class _Problem:
         tip = _Link.tip(self.kin)
         #: the parts of the robot that a hazard must not touch: every geom of the arm, or the tip
         self.links = _mujoco_links(robot, self.kin) if links and not self.kin.identity else [tip]
-        self.hazards = [_Constraint(_Shape(r), link) for r in robot.hazards for link in self.links]
+        #: per obstacle, its constraints on the links (a union of them where there are several)
+        self.hazards: list[Any] = [
+            _Union([_Constraint(_Shape(r), link) for link in self.links])
+            if len(self.links) > 1
+            else _Constraint(_Shape(r), self.links[0])
+            for r in robot.hazards
+        ]
         self.goal = _Constraint(_Shape(robot.goal), tip)
         self.low = np.asarray(space.low, dtype=float)
         self.high = np.asarray(space.high, dtype=float)
@@ -946,7 +1001,7 @@ class _Problem:
         return np.where(self.wrap, d - period * np.floor(d / period + 0.5), d)
 
     def cell_bounds(
-        self, centres: np.ndarray, half: np.ndarray, constraint: _Constraint
+        self, centres: np.ndarray, half: np.ndarray, constraint: Any
     ) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of the constraint's value over the boxes of half-widths ``half``."""
         return constraint.cell_bounds(centres, half, self.tol)
@@ -1008,7 +1063,7 @@ class _Problem:
     def value_min(self, q: np.ndarray) -> np.ndarray:
         return np.min([c.value(q) for c in self.hazards], axis=0)
 
-    def certify_inside(self, a: np.ndarray, b: np.ndarray, shape: _Constraint) -> np.ndarray:
+    def certify_inside(self, a: np.ndarray, b: np.ndarray, shape: Any) -> np.ndarray:
         """(N,) whether each segment a-b lies certainly inside the (open) preimage of ``shape``:
         pieces of at most a cell's diagonal, halved (links only) where a piece does not pass."""
         ok = np.ones(len(a), dtype=bool)
@@ -1019,7 +1074,7 @@ class _Problem:
         offset = np.arange(len(seg)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
         t0 = offset / pieces[seg]
         t1 = (offset + 1) / pieces[seg]
-        max_depth = 0 if shape.link.point else _INSIDE_DEPTH
+        max_depth = shape.halvings
         for depth in range(max_depth + 1):
             if not len(seg):
                 break
@@ -1046,7 +1101,7 @@ class _Problem:
     # -- polygons ------------------------------------------------------------------------------
 
     def polygons(
-        self, shape: _Constraint, values: np.ndarray, *, inner: bool, extra: np.ndarray | None = None
+        self, shape: Any, values: np.ndarray, *, inner: bool, extra: np.ndarray | None = None
     ) -> list[_Polygon]:
         """Simple polygons traced round the sampled preimage of ``shape``.
 
@@ -1089,7 +1144,7 @@ class _Problem:
         return out
 
     def _crossings(
-        self, a: np.ndarray, b: np.ndarray, shape: _Constraint, level: float, inner: bool, virtual: np.ndarray
+        self, a: np.ndarray, b: np.ndarray, shape: Any, level: float, inner: bool, virtual: np.ndarray
     ) -> np.ndarray:
         """Points on the lattice steps a -> b (a inside at ``level``): inner, the last point found
         still below it; outer, the first point found at or above it (b where a is not below)."""
@@ -1227,9 +1282,14 @@ class _Problem:
         self.hazard_cells = []
         active = []
         for shape in self.hazards:
+            if isinstance(shape, _Union):
+                # a link that the cell test clears on every cell (they cover the space) never binds
+                shape.keep_active([c.cell_bounds(centres, half, self.tol)[0] for c in shape.members])
+                if not shape.members:
+                    continue
             low, high = self.cell_bounds(centres, half, shape)
             if not np.any(low <= 0):
-                continue  # certified clear on every cell (they cover the space): it never binds
+                continue  # certified clear on every cell: it never binds
             active.append(shape)
             self.hazard_cells.append(low)
             blocked |= high < 0
@@ -1509,7 +1569,9 @@ class _Problem:
     def lower(self, upper_length: float) -> tuple[float, np.ndarray, np.ndarray]:
         """The relaxed problem's optimum: no longer than the true one (see the module docstring)."""
         polygons = []
-        for shape in self.hazards:
+        # one polygon per link of a union: a union's traced boundary cuts across the notches where
+        # two links' preimages cross (outside both), so it could not be certified inside
+        for shape in [m for h in self.hazards for m in getattr(h, "members", [h])]:
             polygons += self.polygons(shape, shape.value(self.samples), inner=True)
         half = upper_length + 2 * float(self.h.max())
         lifted = self.lifted(polygons, self.start, half)
@@ -1700,7 +1762,7 @@ def grid_optimal_path(robot: Any, cells: int | Sequence[int] = DEFAULT_CELLS, *,
     """
     problem = _Problem(robot, cells, links)
     start = problem.start[None]
-    touching = [c.link.name for c in problem.hazards if c.value(start)[0] < 0]
+    touching = [name for c in problem.hazards for name in c.touching(problem.start)]
     if touching:
         what = "the fingertip" if not links or problem.kin.identity else f"the arm's {', '.join(sorted(set(touching)))}"
         raise ConfigurationError(

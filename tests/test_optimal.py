@@ -209,3 +209,11 @@ def test_closest_point_in_box_against_brute_force():
         brute = np.linalg.norm(points[:, None] - member[None], axis=2).min(axis=1)
         got = np.linalg.norm(points - feet, axis=1)
         assert np.all(got <= brute + 1e-9) and np.all(brute - got < 0.2), (region, brute - got)
+
+
+def test_links_change_nothing_for_a_point_robot():
+    # the point mass is its own only link: optimal_path's links option leaves it alone
+    world = PuddleWorld.preset("classic", controller="kinematic")
+    every, point = optimal_path(world), optimal_path(world, links=False)
+    assert every.length == point.length and every.lower_bound == point.lower_bound
+    np.testing.assert_array_equal(every.path, point.path)

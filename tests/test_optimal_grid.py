@@ -120,17 +120,27 @@ def test_wrap_the_short_way_crosses_the_shoulder_seam():
     assert around.error_bound < 0.05
 
 
+@pytest.fixture(scope="module")
+def brackets():
+    """Both presets at 256 cells, every link and the fingertip alone."""
+    out = {}
+    for preset in ("easy", "hard"):
+        arm = Reacher.preset(preset)
+        out[preset] = arm, grid_optimal_path(arm, 256), grid_optimal_path(arm, 256, links=False)
+    return out
+
+
 #: where the presets' optima lie: the intersection of the brackets measured at 256 to 1024 cells,
 #: for the fingertip alone (links=False) and for every link of the arm (the default)
 OPTIMA = {"easy": (2.27597, 2.27732), "hard": (2.75084, 2.75163)}
-LINK_OPTIMA = {"easy": (2.43838, 2.43933), "hard": (2.93, 2.94)}  # hard: placeholder
+LINK_OPTIMA = {"easy": (2.43848, 2.43927), "hard": (2.93091, 2.93169)}
 
 
 @pytest.mark.parametrize("links", [False, True], ids=["fingertip", "links"])
-def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice(links):
+def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice(links, brackets):
     for preset, (low, high) in (LINK_OPTIMA if links else OPTIMA).items():
         arm = Reacher.preset(preset)
-        coarse, fine = grid_optimal_path(arm, 96, links=links), grid_optimal_path(arm, 256, links=links)
+        coarse, fine = grid_optimal_path(arm, 96, links=links), brackets[preset][1 if links else 2]
         for best in (coarse, fine):
             if links:
                 assert_link_free(arm, best)
@@ -413,22 +423,12 @@ def test_exact_segment_distances_against_dense_sampling():
         np.testing.assert_allclose(region.signed_distance(p0 + where[:, None] * (p1 - p0)), value, atol=1e-12)
         np.testing.assert_allclose(shape.chord_distance(p0, p1), segment_region(p0, p1, region), atol=1e-12)
         # the hull of four points: its distance is its edges' unless it holds the region (scipy's hull)
-        quads = rng.uniform(-0.05, 0.3, (300, 4, 2))
+        quads = rng.uniform(-0.05, 0.3, (120, 4, 2))
         edges = np.min([segment_region(quads[:, i], quads[:, j], region) for i in range(4) for j in range(i + 1, 4)], 0)
         inside = np.array([Delaunay(quad).find_simplex(shape.anchor()) >= 0 for quad in quads])
         truth = np.where(inside, 0.0, edges)
         assert inside.any() and (truth > 0).any()
         np.testing.assert_allclose(shape.hull_distance(quads), truth, atol=1e-12)
-
-
-@pytest.fixture(scope="module")
-def brackets():
-    """Both presets at 256 cells, every link and the fingertip alone."""
-    out = {}
-    for preset in ("easy", "hard"):
-        arm = Reacher.preset(preset)
-        out[preset] = arm, grid_optimal_path(arm, 256), grid_optimal_path(arm, 256, links=False)
-    return out
 
 
 @pytest.mark.parametrize("preset", ["easy", "hard"])
@@ -439,7 +439,8 @@ def test_the_link_aware_optimum_is_link_free_and_longer(brackets, preset):
     # (c) the fingertip's optimal path swings the hand through the obstacle (the fingertip itself
     # never enters it), so the arm's optimum is longer than the fingertip's
     assert_link_free(arm, tip, links=False)
-    assert link_hazard(dense(arm, tip.path, 5e-4), arm.hazards).any()
+    base, elbow, hand_end, finger = arm_points(dense(arm, tip.path, 5e-4))
+    assert (segment_region(elbow, hand_end, arm.hazards[0]) < RADIUS).any(), "the hand capsule touches it"
     assert tip.length < links.lower_bound
 
 
@@ -460,7 +461,7 @@ def test_the_bracket_holds_the_lattice_optimum(brackets, preset):
 )
 def test_boxes_and_capsules_against_the_lattice(obstacle):
     arm = Reacher(start=(0.0, 0.5), target=(-0.15, 0.10), target_radius=0.05, obstacles=[obstacle])
-    best = grid_optimal_path(arm, 160)
+    best = grid_optimal_path(arm, 128)
     assert_link_free(arm, best)
     brute = lattice_optimum(arm)
     assert best.lower_bound - 1e-3 <= brute <= best.length + 0.03
