@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
-from scipy.spatial import Delaunay
 
 from rrtpi_mj.domains import Box, Capsule, Disc, PuddleWorld, Reacher, StateSpace, Terminal
 from rrtpi_mj.domains.reacher import reacher_xml_path
@@ -408,6 +407,27 @@ def test_a_start_touched_by_the_hand_alone_is_refused_only_with_links():
     assert_link_free(arm, grid_optimal_path(arm, 64, links=False), links=False)
 
 
+def in_hull(x: np.ndarray, points: np.ndarray) -> bool:
+    """Whether x lies in the convex hull of the points: Andrew's monotone chain, then x on the
+    inner side of every hull edge."""
+    ordered = sorted(map(tuple, points))
+
+    def turn(o, a, b) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    def chain(seq):
+        out: list = []
+        for p in seq:
+            while len(out) >= 2 and turn(out[-2], out[-1], p) <= 0:
+                out.pop()
+            out.append(p)
+        return out[:-1]
+
+    hull = np.array(chain(ordered) + chain(ordered[::-1]))  # counter-clockwise
+    edges = np.roll(hull, -1, axis=0) - hull
+    return bool(np.all(edges[:, 0] * (x[1] - hull[:, 1]) - edges[:, 1] * (x[0] - hull[:, 0]) >= 0))
+
+
 def test_exact_segment_distances_against_dense_sampling():
     from rrtpi_mj.optimal_grid import _Shape
 
@@ -425,7 +445,7 @@ def test_exact_segment_distances_against_dense_sampling():
         # the hull of four points: its distance is its edges' unless it holds the region (scipy's hull)
         quads = rng.uniform(-0.05, 0.3, (120, 4, 2))
         edges = np.min([segment_region(quads[:, i], quads[:, j], region) for i in range(4) for j in range(i + 1, 4)], 0)
-        inside = np.array([Delaunay(quad).find_simplex(shape.anchor()) >= 0 for quad in quads])
+        inside = np.array([in_hull(shape.anchor(), quad) for quad in quads])
         truth = np.where(inside, 0.0, edges)
         assert inside.any() and (truth > 0).any()
         np.testing.assert_allclose(shape.hull_distance(quads), truth, atol=1e-12)
