@@ -104,7 +104,7 @@ tolerance, 1e-10 relative), with links as with the fingertip; nothing is fitted 
 and ``exact`` is False. The gap shrinks roughly as 1/cells: on the reacher presets at the
 default 512 cells it is about 0.004 rad (easy) and 0.002 rad (hard) for the fingertip alone,
 for about 1.5 s of CPU time and 0.4 GB of memory, and about 0.002 rad for every link, for
-about 5 to 6.5 s (two links bind, the hand and the finger, each costlier to test).
+about 5 to 6 s (two links bind, the hand and the finger, each costlier to test).
 """
 
 from __future__ import annotations
@@ -1284,10 +1284,14 @@ class _Problem:
         for shape in self.hazards:
             if isinstance(shape, _Union):
                 # a link that the cell test clears on every cell (they cover the space) never binds
-                shape.keep_active([c.cell_bounds(centres, half, self.tol)[0] for c in shape.members])
-                if not shape.members:
+                bounds = [c.cell_bounds(centres, half, self.tol) for c in shape.members]
+                shape.keep_active([b[0] for b in bounds])
+                bounds = [b for b in bounds if np.any(b[0] <= 0)]
+                if not bounds:
                     continue
-            low, high = self.cell_bounds(centres, half, shape)
+                low, high = np.min([b[0] for b in bounds], axis=0), np.min([b[1] for b in bounds], axis=0)
+            else:
+                low, high = self.cell_bounds(centres, half, shape)
             if not np.any(low <= 0):
                 continue  # certified clear on every cell: it never binds
             active.append(shape)
