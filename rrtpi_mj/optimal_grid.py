@@ -39,8 +39,8 @@ q = 0: the joints' anchors and axes, the geoms' frames, half-lengths and radii) 
 against it on probe states (``ConfigurationError`` where the closed form disagrees, a joint is
 not a hinge about +z, or a geom is not a capsule or sphere in the plane). For each fixed s,
 p(., s) is a two-link map, so the same bound holds with ``M_L(d) = max over s = 0, 1 of
-|u(s)| d1^2 + |v(s)| (d1 + d2)^2`` (the terms are convex in s), which is at most the
-fingertip's M(d). A link of radius r touches a region K exactly when
+|u(s)| d1^2 + |v(s)| (d1 + d2)^2`` (the terms are convex in s; on the reacher at most the
+fingertip's M(d)). A link of radius r touches a region K exactly when
 ``g(q) = min_s sd_K(p(q, s)) < r`` (sd of K dilated by r is sd_K - r), and the certificates
 above carry over to g:
 
@@ -48,7 +48,9 @@ above carry over to g:
   at b (four points) is farther than ``r + M_L(d) / 8`` from K: for each s, p(q(t), s) lies
   within ``M_L(d) / 8`` of the chord point ``(1 - t) p(a, s) + t p(b, s)``, which is bilinear
   in (s, t) and so lies in that hull. The hull's distance is exact: the least over the six
-  segments between the four points, or 0 where the hull holds a point of K. (A cheaper bound
+  segments between the four points (the hull's edges are among them), or 0 where the hull
+  holds a fixed point of K (a hull that meets K while its edges miss it holds all of K;
+  the hull is the union of the four triangles of three of the points). (A cheaper bound
   is tried first: ``(d_a + d_b - D) / 2``, with d_a, d_b the link's distances at the two ends
   and D the larger move of its two ends.)
 * A segment stays in the link's hazard when for one s (tried: the nearest points of the link at
@@ -65,7 +67,9 @@ An obstacle's hazard is the union of its links' (``value`` the least of theirs; 
 keeps out when it keeps out for every link, stays in when it stays in for one). The upper bound
 traces the union; the lower bound traces one polygon per (obstacle, link) pair (they overlap,
 which the relaxation below allows: a union's inner boundary would cut across the notches where
-two links' preimages cross, which lie outside both). A link that the cell test clears on every
+two links' preimages cross, which lie outside both; where two polygons' boundaries cross, their
+union has a reflex corner, at which no shortest path bends, so the relaxed optimum still bends
+only at convex vertices of single polygons). A link that the cell test clears on every
 cell (e.g. the arm capsule, which cannot reach the presets' obstacle) is dropped.
 
 Upper bound: a path every segment of which is certified. The hazards' sampled preimages,
