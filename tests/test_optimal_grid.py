@@ -373,7 +373,7 @@ def test_the_arm_geoms_match_mujoco_and_the_xml():
     # and MuJoCo's own forward kinematics of those states agrees with the XML's numbers
     data = mujoco.MjData(arm.model)
     for state, e, f in zip(q, elbow, finger, strict=True):
-        data.qpos[arm.qpos_adr] = state
+        data.qpos[[arm.model.joint(n).qposadr[0] for n in ("shoulder", "wrist")]] = state
         mujoco.mj_kinematics(arm.model, data)
         np.testing.assert_allclose(data.geom_xpos[arm.model.geom("finger").id][:2], f, atol=1e-12)
         np.testing.assert_allclose(data.xpos[arm.model.body("hand").id][:2], e, atol=1e-12)
