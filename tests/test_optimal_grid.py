@@ -115,6 +115,7 @@ def test_wrap_the_short_way_crosses_the_shoulder_seam():
     walled = Reacher(start=(2.95, 0.4), target=tuple(target), target_radius=0.02, obstacles=[blocker])
     around = grid_optimal_path(walled, 128)
     assert_feasible(walled, around)
+    assert_link_free(walled, around)  # every link keeps out of the blocker (the default, links=True)
     assert truth < around.lower_bound <= around.length < 1.5
     assert around.error_bound < 0.05
 
