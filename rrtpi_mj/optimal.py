@@ -293,7 +293,7 @@ def optimal_path(
         from rrtpi_mj.optimal_grid import DEFAULT_CELLS, grid_optimal_path  # imports this module
 
         return grid_optimal_path(domain, DEFAULT_CELLS if cells is None else cells, links=links)
-    if domain.space.dim != 2 or any(domain.space.wrap):
+    if domain.space.dim != 2 or any(domain.space.wrap) or not isinstance(getattr(domain, "goal", None), Region):
         raise ConfigurationError(
             f"optimal_path needs a point robot whose planar state is its workspace, or a robot with a "
             f"workspace map; {type(domain).__name__} is neither"

@@ -202,3 +202,12 @@ def test_a_chord_that_only_grazes_is_no_entry_and_the_search_goes_on():
     stop = det.stop(path[None])
     assert stop.codes[0] == Terminal.GOAL and stop.segment[0] >= 1
     assert goal.contains(tip(stop.next_states[0]))[0]
+
+
+def test_batched_classification_in_c_agrees_with_the_python_loop():
+    det = _detector()
+    rng = np.random.default_rng(7)
+    q = np.column_stack([rng.uniform(-math.pi, math.pi, 3000), rng.uniform(-2.6, 2.6, 3000)])
+    batched = det.classify(q)
+    np.testing.assert_array_equal(batched, det.classify_each(q))
+    assert set(np.unique(batched)) == {0, 1, 2}

@@ -223,3 +223,25 @@ def test_egl_is_chosen_even_when_mujoco_was_imported_first(tmp_path):
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
     assert done.returncode == 0, done.stderr
     assert "(24, 32, 3)" in done.stdout
+
+
+def test_replayed_motions_chain_without_drift_across_many_legs():
+    """Legs that start where the previous ended up to rounding (and a period apart on a wrapped
+    joint): the replay's end is the last motion's end, modulo the period, however many legs."""
+    from rrtpi_mj.domains.base import StateSpace
+    from rrtpi_mj.viz.video import replay_motions
+
+    class Stub:
+        space = StateSpace((-np.pi, -1.0), (np.pi, 1.0), (True, False))
+
+        def classify(self, states):
+            return np.zeros(len(np.atleast_2d(states)), dtype=np.int8)
+
+    rng = np.random.default_rng(0)
+    legs, start = [], np.array([3.0, 0.0])
+    for _ in range(80):
+        end = start + rng.normal(0.0, 0.05, 2)
+        legs.append(np.array([start, end]))
+        start = Stub.space.normalize(end + 1e-12)  # the next leg: normalised, off by rounding
+    replay = replay_motions(Stub(), legs)
+    assert np.allclose(Stub.space.difference(replay.states[-1], legs[-1][-1]), 0.0, atol=1e-9)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import abc
 import fnmatch
 import functools
+import os
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -298,6 +299,7 @@ class GeomTerminals(TerminalDetector):
         for element in [*twin.pairs, *twin.excludes]:
             twin.delete(element)
         self._model = twin.compile()
+        self._batch_model = _sensor_twin(twin, site)
         self._data = mujoco.MjData(self._model)
         self._site_id = self._model.site(site).id
         self._robot_ids = frozenset(self._model.geom(n).id for n in robot_names)
@@ -305,6 +307,7 @@ class GeomTerminals(TerminalDetector):
         self._hold = (
             self._model.qpos0.copy() if hold is None else np.asarray(hold, dtype=float).reshape(self._model.nq)
         )
+        self._batch_datas: list[mujoco.MjData] | None = None
 
     @staticmethod
     def _robot_geoms(
@@ -364,7 +367,19 @@ class GeomTerminals(TerminalDetector):
         offset = data.site_xpos[self._site_id] - self.target
         return _GOAL if float(offset @ offset) < self.target_radius**2 else 0
 
+    #: from this many states on, ``classify`` runs in C (``mujoco.rollout`` of the sensor twin,
+    #: over every core) instead of a Python loop of mj_kinematics + mj_collision
+    BATCH = 32
+
     def classify(self, states: np.ndarray) -> np.ndarray:
+        states = np.asarray(states, dtype=float).reshape(-1, self.joints.dim)
+        if len(states) >= self.BATCH:
+            return self._batch_codes(states)
+        return self.classify_each(states)
+
+    def classify_each(self, states: np.ndarray) -> np.ndarray:
+        """``classify`` one state at a time (mj_kinematics, mj_collision, the contacts read in
+        Python): the reference the batched path is tested against."""
         states = np.asarray(states, dtype=float).reshape(-1, self.joints.dim)
         codes = np.zeros(len(states), dtype=np.int8)
         for i, state in enumerate(states):
@@ -372,22 +387,46 @@ class GeomTerminals(TerminalDetector):
             codes[i] = self._code()
         return codes
 
+    def _batch_codes(self, states: np.ndarray) -> np.ndarray:
+        """Terminal codes of many states in C: one ``mujoco.rollout`` step of the sensor twin from
+        each state, whose sensors (computed at the step's start state) report the deepest
+        robot x hazard contact and the site's position."""
+        from mujoco import rollout
+
+        model = self._batch_model
+        if self._batch_datas is None:
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+            self._batch_datas = [mujoco.MjData(model) for _ in range(max(1, cores or 1))]
+            data = mujoco.MjData(model)
+            data.qpos[:] = self._hold
+            self._template = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+            mujoco.mj_getState(model, data, self._template, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        offset = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
+        init = np.tile(self._template, (len(states), 1))
+        init[:, offset + self.joints.qpos_adr] = states
+        _, sensors = rollout.rollout(model, self._batch_datas, init, np.zeros((len(states), 1, model.nu)), nstep=1)
+        found, depth, site = sensors[:, 0, 0], sensors[:, 0, 1], sensors[:, 0, 2:5]
+        hazard = (found > 0) & (depth < 0)
+        goal = np.sum((site - self.target) ** 2, axis=1) < self.target_radius**2
+        return np.where(hazard, _HAZARD, np.where(goal, _GOAL, 0)).astype(np.int8)
+
     def stop(self, path: np.ndarray) -> Stop:
-        """See ``TerminalDetector.stop``: every substep after the start is tested in order and
-        the motion stops at the first terminal one (``segment`` is the step that reached it)."""
+        """See ``TerminalDetector.stop``: every substep after the start is tested and the motion
+        stops at the first terminal one (``segment`` is the step that reached it)."""
         path = np.asarray(path, dtype=float)
         n, k = path.shape[:2]
         next_states = path[:, -1].copy()
         codes = np.zeros(n, dtype=np.int8)
         segments = np.full(n, -1)
-        for row in range(n):
-            motion = path[row]
-            for j in range(1, k):
-                self._set(motion[j])
-                code = self._code()
-                if code:
-                    next_states[row], codes[row], segments[row] = motion[j], code, j - 1
-                    break
+        if n == 0 or k < 2:
+            return Stop(next_states, codes, segments)
+        substeps = self.classify(path[:, 1:].reshape(-1, path.shape[2])).reshape(n, k - 1)
+        hit = substeps != 0
+        rows = np.flatnonzero(hit.any(axis=1))
+        first = hit[rows].argmax(axis=1)
+        next_states[rows] = path[rows, first + 1]
+        codes[rows] = substeps[rows, first]
+        segments[rows] = first
         return Stop(next_states, codes, segments)
 
     def site_positions(self, states: np.ndarray) -> np.ndarray:
@@ -414,6 +453,7 @@ class GeomTerminals(TerminalDetector):
     def __getstate__(self) -> dict[str, object]:
         state = dict(self.__dict__)
         state["_data"] = None
+        state["_batch_datas"] = None
         return state
 
     def __setstate__(self, state: dict[str, object]) -> None:
@@ -429,6 +469,37 @@ class GeomTerminals(TerminalDetector):
             "target": self.target.tolist(),
             "target_radius": self.target_radius,
         }
+
+
+def _sensor_twin(twin: mujoco.MjSpec, site: str) -> mujoco.MjModel:
+    """The detection twin made to classify states in ``mujoco.rollout``: its own sensors replaced
+    by a contact sensor (contacts found and the smallest distance over all contacts, which in
+    the twin are robot x hazard pairs only) and the site's position; the constraint solver
+    given no iterations (the contacts are only counted, never solved), and actuation and
+    gravity off."""
+    spec = twin.copy()
+    for sensor in list(spec.sensors):
+        spec.delete(sensor)
+    spec.option.iterations = 0
+    spec.option.ls_iterations = 0
+    spec.option.disableflags |= int(
+        mujoco.mjtDisableBit.mjDSBL_ACTUATION | mujoco.mjtDisableBit.mjDSBL_GRAVITY | mujoco.mjtDisableBit.mjDSBL_WARMSTART
+    )
+    hits = spec.add_sensor()
+    hits.type = mujoco.mjtSensor.mjSENS_CONTACT
+    hits.name = "rrtpi_contacts"
+    hits.intprm[0] = 1 | 8  # data: found, dist
+    hits.intprm[1] = 1  # reduce: the contact of smallest distance
+    hits.intprm[2] = 1  # one contact reported
+    where = spec.add_sensor()
+    where.type = mujoco.mjtSensor.mjSENS_FRAMEPOS
+    where.name = "rrtpi_site"
+    where.objtype = mujoco.mjtObj.mjOBJ_SITE
+    where.objname = site
+    model = spec.compile()
+    if list(model.sensor_dim) != [2, 3]:  # pragma: no cover - a MuJoCo whose contact sensor differs
+        raise ModelError(f"the contact sensor gives {list(model.sensor_dim)} numbers, expected [2, 3]")
+    return model
 
 
 def _vector3(value: object, name: str) -> np.ndarray:

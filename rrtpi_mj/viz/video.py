@@ -145,7 +145,8 @@ def replay_motions(domain: Any, motions: Sequence[np.ndarray], substep_seconds: 
     count = 1
     for motion in pieces:
         # Continue the previous leg's unwrapped coordinates: the short way across the seam.
-        shift = states[-1][-1] + space.difference(motion[0], states[-1][-1]) - motion[0]
+        # (the motion's start, moved by whole periods to lie nearest the previous end)
+        shift = states[-1][-1] + space.difference(states[-1][-1], motion[0]) - motion[0]
         states.append(motion[1:] + shift)
         count += len(motion) - 1
         ends.append(count - 1)
