@@ -858,6 +858,10 @@ def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib
     return 0
 
 
+#: the lattice of an arm's certified optimum from each random start (see _policy_from_random_starts)
+RANDOM_START_CELLS = 128
+
+
 def _policy_from_random_starts(result: Any, world: Any, n: int, seed: int) -> dict[str, Any]:
     """The policy's reach rate and length ratio (to the optimum from each start) from n random starts."""
     import numpy as np
@@ -866,7 +870,9 @@ def _policy_from_random_starts(result: Any, world: Any, n: int, seed: int) -> di
     from rrtpi_mj.run_directory import optimal_length
 
     def optimum(start: Any) -> float | None:
-        return optimal_length(world.with_options(start=tuple(start.tolist())))
+        # An arm's certified bound costs seconds per start: a coarser lattice (still an upper
+        # bound on the optimum, about 0.1 % looser on the reacher) keeps 20 starts affordable.
+        return optimal_length(world.with_options(start=tuple(start.tolist())), cells=RANDOM_START_CELLS)
 
     starts = random_starts(world, n, np.random.default_rng([seed, 13]))
     return {"seed": seed, **evaluate_policy(result.policy(), starts, seed=seed, optimum=optimum).to_dict()}

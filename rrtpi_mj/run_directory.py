@@ -107,14 +107,15 @@ def _versions() -> dict[str, str]:
     }
 
 
-def optimal_length(domain: Any) -> float | None:
+def optimal_length(domain: Any, cells: int | None = None) -> float | None:
     """The optimal path's length (``rrtpi_mj.optimal.optimal_path``: exact for the point mass,
-    a certified upper bound for an arm); None where it cannot be computed."""
+    a certified upper bound for an arm, at ``cells`` lattice cells); None where it cannot be
+    computed (a 3-D arm)."""
     from rrtpi_mj.errors import ConfigurationError
     from rrtpi_mj.optimal import optimal_path
 
     try:
-        return optimal_path(domain).length
+        return optimal_path(domain, cells=cells).length
     except ConfigurationError:
         return None
 

@@ -74,6 +74,8 @@ SHRINK_CLI = {
     "--fps": lambda v: "4",
     "--quick": lambda v: "",
     "--quiet": lambda v: "",
+    # an arm's optimum from each random start costs seconds: at most 2 starts (none unless asked)
+    "--policy-starts": lambda v: str(min(int(v), 2)) if v else "0",
 }
 #: small sizes for Python: a keyword argument -> its new value from the old
 SHRINK_PYTHON = {"samples": lambda n: 40, "iterations": lambda n: min(n, 2), "particles": lambda n: 400}
