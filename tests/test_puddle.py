@@ -251,3 +251,44 @@ def test_a_region_reaching_absurdly_far_is_refused_without_overflow():
                 PuddleWorld(controller="kinematic", **kwargs)
         # far, but not absurdly: a wall drawn from beyond the border is fine
         PuddleWorld(controller="kinematic", puddles=[Capsule((30.0, -1e5), (30.0, 40.0), 8.0)])
+
+
+@pytest.mark.parametrize("preset", ["paper", "classic"])
+def test_mujoco_collision_on_the_puddle_geoms_agrees_with_the_analytic_regions(preset):
+    """The puddles and the goal are geoms of the scene: a tiny probe sphere at the mass's (x, y),
+    at the slabs' height, touches them (MuJoCo's collision detection, GeomTerminals for the
+    puddles, mj_geomDistance for the goal) exactly where the analytic regions say."""
+    import mujoco
+
+    from rrtpi_mj.domains.joints import JointGroup
+    from rrtpi_mj.domains.terminals import GeomTerminals
+
+    world = PuddleWorld.preset(preset, controller="kinematic")
+    spec = world.scene_spec()
+    probe = spec.body("pointmass").add_geom()
+    probe.name, probe.type, probe.size, probe.pos = "probe", mujoco.mjtGeom.mjGEOM_SPHERE, [1e-6, 0, 0], [0, 0, -0.95]
+    probe.contype = probe.conaffinity = 1
+    site = spec.body("pointmass").add_site()
+    site.name = "centre"
+    model = spec.compile()
+    joints = JointGroup.from_model(model, ["root_x", "root_y"], bounds={"root_x": (0, 100), "root_y": (0, 100)})
+    det = GeomTerminals(
+        spec, joints, hazards=["puddle_"], site="centre", target=(0, 0, 0), target_radius=1e-9, robot_geoms=["probe"]
+    )
+    rng = np.random.default_rng(0)
+    states = world.space.sample_uniform(4000, rng)
+    analytic = world.classify(states)
+    mine = det.classify(states)
+    puddle = analytic == Terminal.HAZARD
+    # Away from the goal (which wins ties in the analytic test), the puddle verdicts agree.
+    away = analytic != Terminal.GOAL
+    np.testing.assert_array_equal(mine[away] == Terminal.HAZARD, puddle[away])
+    data = mujoco.MjData(model)
+    goal_ids = [model.geom(i).id for i in range(model.ngeom) if model.geom(i).name.startswith("goal")]
+    probe_id = model.geom("probe").id
+    for state, code in zip(states[:600], analytic[:600], strict=True):
+        data.qpos[joints.qpos_adr] = state
+        mujoco.mj_kinematics(model, data)
+        inside = min(mujoco.mj_geomDistance(model, data, probe_id, g, 1.0, None) for g in goal_ids) < 0
+        assert inside == (code == Terminal.GOAL), state
+    assert puddle.sum() > 100 and (analytic == Terminal.GOAL).sum() > 10

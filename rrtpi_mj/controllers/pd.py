@@ -86,7 +86,9 @@ class PDController(LocalController):
                 )
         hold = model.qpos0.copy() if hold_qpos is None else np.asarray(hold_qpos, dtype=float).reshape(-1)
         if hold.shape != (model.nq,) or not np.all(np.isfinite(hold)):
-            raise ConfigurationError(f"hold_qpos must be {model.nq} finite numbers (the model's qpos), got {hold_qpos!r}")
+            raise ConfigurationError(
+                f"hold_qpos must be {model.nq} finite numbers (the model's qpos), got {hold_qpos!r}"
+            )
         self.model = model
         self.space = space
         self.step = float(step)

@@ -90,12 +90,13 @@ class MjcfArm(Robot):
     when ``site`` lies within ``target_radius`` of ``target`` (GOAL), as MuJoCo's collision
     detection finds it on every physics substep (``rrtpi_mj.domains.terminals.GeomTerminals``).
 
-    The physics model is the given one with: contacts disabled (see ``contacts``), a position servo on every planned and held
-    hinge/slide joint (its own ``<position>`` actuators when it has one on every planned joint
-    and no gains are given; else all actuators are replaced by servos with gains ``kp``, ``kv``,
-    by default overdamped on each joint's inertia to settle within one extension, see SETTLE),
-    gravity compensation on every body (``gravcomp``: the servos then track exactly), the
-    implicitfast integrator, and a visual-only sphere showing the target.
+    The physics model is the given one with: contacts disabled (see ``contacts``), a position
+    servo on every planned and held hinge/slide joint (its own ``<position>`` actuators when it
+    has one on every planned joint and no gains are given; else all actuators are replaced by
+    servos with gains ``kp``, ``kv``, by default overdamped on each joint's inertia to settle
+    within one extension, see SETTLE), gravity compensation on every body (``gravcomp``: the
+    servos then track exactly), the implicitfast integrator, and a visual-only sphere showing
+    the target.
 
     Args:
         model: an MJCF file path, or a ``mujoco.MjSpec`` (copied, never modified).
@@ -151,6 +152,9 @@ class MjcfArm(Robot):
     camera = ""  # the model's first camera, else MuJoCo's free camera (set per instance)
     goal_bias = GOAL_BIAS
     scene_lift = 0.0
+    terminals: GeomTerminals
+    #: the hazard geoms' names (the patterns given, matched in the model)
+    hazard_geoms: tuple[str, ...]
     #: the default step of each controller: radians of joint motion (pd), metres of site motion (mink)
     DEFAULT_STEPS: ClassVar[Mapping[str, float]] = {"pd": PD_STEP, "mink": MINK_STEP}
 
@@ -220,7 +224,7 @@ class MjcfArm(Robot):
             where=where,
         )
         del self._spec  # an MjSpec does not pickle; the terminals keep their compiled twin
-        self.hazards = self.terminals.hazard_geoms
+        self.hazard_geoms = self.terminals.hazard_geoms
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
         self.camera = cameras[0] if cameras else ""
         self.start = self._check_start(plain.qpos0[self.qpos_adr] if start is None else start)
@@ -247,7 +251,9 @@ class MjcfArm(Robot):
         )
         group.add_argument("--target", default=None, metavar="X,Y,Z", help="the goal ball's centre, metres")
         group.add_argument("--target-radius", type=float, default=None, help="the goal ball's radius, metres")
-        group.add_argument("--goal-geom", default=None, help="a sphere geom whose ball is the goal (instead of --target)")
+        group.add_argument(
+            "--goal-geom", default=None, help="a sphere geom whose ball is the goal (instead of --target)"
+        )
         group.add_argument("--start", default=None, metavar="Q1,Q2,...", help="start joint positions (default qpos0)")
 
     @classmethod
@@ -336,11 +342,7 @@ class MjcfArm(Robot):
         """The physics model: servos, gravity compensation, implicitfast, the target drawn."""
         own = self._own_servos(plain)
         if own is None or kp is not None or kv is not None:
-            servoed = [
-                j
-                for j in range(plain.njnt)
-                if int(plain.jnt_type[j]) in _MOVABLE and plain.joint(j).name
-            ]
+            servoed = [j for j in range(plain.njnt) if int(plain.jnt_type[j]) in _MOVABLE and plain.joint(j).name]
             planned = set(self.joints.joint_ids.tolist())
             dofs = [int(plain.jnt_dofadr[j]) for j in servoed]
             default_kp, default_kv = servo_gains(plain, dofs, self.horizon, pose)
@@ -505,7 +507,7 @@ class MjcfArm(Robot):
         return (
             f"{type(self).__name__}(joints={list(self.joints.names)}, start=({start}) {self.state_unit}, "
             f"site={self.site!r}, target=({target}) m, target_radius={self.target_radius:.4g} m, "
-            f"{len(self.hazards)} hazard geoms, controller={self.controller_name!r}, "
+            f"{len(self.hazard_geoms)} hazard geoms, controller={self.controller_name!r}, "
             f"step={self.step:.4g} {self.step_unit})"
         )
 
@@ -516,7 +518,7 @@ class MjcfArm(Robot):
             "site": self.site,
             "target": self.target.tolist(),
             "target_radius": self.target_radius,
-            "hazard_geoms": list(self.hazards),
+            "hazard_geoms": list(self.hazard_geoms),
             "robot_geoms": list(self.terminals.robot_geoms),
         }
 

@@ -159,9 +159,12 @@ class Domain(abc.ABC):
     #: the fraction of tree samples RRTPI draws from ``goal_states()`` by default (goal
     #: biasing; 0 = the paper's sampling from g alone)
     goal_bias: float = 0.0
-    #: how far from a state the closed-loop policy's candidate targets lie (state units);
-    #: None: the policy's own default
-    policy_radius: float | None = None
+
+    @property
+    def policy_radius(self) -> float | None:
+        """How far from a state the closed-loop policy's candidate targets lie (state units);
+        None: the policy's own default."""
+        return None
 
     def goal_states(self) -> np.ndarray | None:
         """(G, d) states in the goal for goal-biased sampling, a fixed set (the same on every

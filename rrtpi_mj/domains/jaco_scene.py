@@ -202,8 +202,16 @@ def _build_root(target: tuple[float, float, float], target_radius: float):  # ->
     root.visual.get_children("global").offheight = 480
     root.visual.headlight.ambient = (0.3, 0.3, 0.3)
     root.visual.headlight.diffuse = (0.5, 0.5, 0.5)
-    root.asset.add("texture", name="grid", type="2d", builtin="checker", width=256, height=256,
-                   rgb1=(0.32, 0.34, 0.38), rgb2=(0.26, 0.28, 0.32))
+    root.asset.add(
+        "texture",
+        name="grid",
+        type="2d",
+        builtin="checker",
+        width=256,
+        height=256,
+        rgb1=(0.32, 0.34, 0.38),
+        rgb2=(0.26, 0.28, 0.32),
+    )
     root.asset.add("material", name="floor", texture="grid", texrepeat=(6, 6), reflectance=0.05)
     root.asset.add("material", name="wood", rgba=(0.62, 0.47, 0.32, 1.0))
     root.asset.add("material", name="shelf", rgba=(0.78, 0.72, 0.6, 1.0))
@@ -217,24 +225,49 @@ def _build_root(target: tuple[float, float, float], target_radius: float):  # ->
     world.add("geom", name="table_top", type="box", material="wood", **_TABLE_TOP)
     leg_half_height = (TABLE_HEIGHT - 2 * _TABLE_TOP["size"][2]) / 2
     for i, (x, y) in enumerate(_LEG_XY):
-        world.add("geom", name=f"table_leg_{i}", type="box", material="wood",
-                  pos=(x, y, leg_half_height), size=(_LEG_HALF, _LEG_HALF, leg_half_height))
+        world.add(
+            "geom",
+            name=f"table_leg_{i}",
+            type="box",
+            material="wood",
+            pos=(x, y, leg_half_height),
+            size=(_LEG_HALF, _LEG_HALF, leg_half_height),
+        )
 
     x0, x1 = _SHELF_X
     depth_half = (x1 - x0) / 2
     x_mid = (x0 + x1) / 2
     post_half = _SHELF_HEIGHT / 2
     for side, sign in (("left", 1.0), ("right", -1.0)):
-        world.add("geom", name=f"shelf_post_{side}", type="box", material="shelf",
-                  pos=(x_mid, sign * (_SHELF_INNER_Y + _POST_THICKNESS / 2), TABLE_HEIGHT + post_half),
-                  size=(depth_half, _POST_THICKNESS / 2, post_half))
+        world.add(
+            "geom",
+            name=f"shelf_post_{side}",
+            type="box",
+            material="shelf",
+            pos=(x_mid, sign * (_SHELF_INNER_Y + _POST_THICKNESS / 2), TABLE_HEIGHT + post_half),
+            size=(depth_half, _POST_THICKNESS / 2, post_half),
+        )
     for name, top in _BOARD_TOPS.items():
-        world.add("geom", name=f"shelf_board_{name}", type="box", material="shelf",
-                  pos=(x_mid, 0.0, TABLE_HEIGHT + top - _BOARD_THICKNESS / 2),
-                  size=(depth_half, _SHELF_INNER_Y, _BOARD_THICKNESS / 2))
+        world.add(
+            "geom",
+            name=f"shelf_board_{name}",
+            type="box",
+            material="shelf",
+            pos=(x_mid, 0.0, TABLE_HEIGHT + top - _BOARD_THICKNESS / 2),
+            size=(depth_half, _SHELF_INNER_Y, _BOARD_THICKNESS / 2),
+        )
 
-    world.add("geom", name=TARGET_GEOM, type="sphere", size=(target_radius,), pos=target, material="target",
-              contype=0, conaffinity=0, group=0)
+    world.add(
+        "geom",
+        name=TARGET_GEOM,
+        type="sphere",
+        size=(target_radius,),
+        pos=target,
+        material="target",
+        contype=0,
+        conaffinity=0,
+        group=0,
+    )
     world.add("camera", name=CAMERA, pos=_CAMERA_POS, xyaxes=_xyaxes(_CAMERA_POS, _CAMERA_LOOKAT), fovy=_CAMERA_FOVY)
 
     mount = world.add("site", name="arm_mount", pos=(0.0, 0.0, TABLE_HEIGHT + _MOUNT_GAP), group=4)

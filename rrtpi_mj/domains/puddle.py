@@ -240,6 +240,22 @@ class PuddleWorld(Robot):
             ModelError: the file is missing or does not parse or compile, or it lacks the
                 joints (or, with ``servos``, the actuators) the robot needs.
         """
+        model = compile_spec(self.scene_spec(), self.model_path)
+        check_point_mass(model, self.model_path, servos)
+        return model
+
+    def scene_spec(self) -> mujoco.MjSpec:
+        """The point-mass MJCF as an MjSpec, with the goal (geom ``goal``) and the puddles (geoms
+        ``puddle_<i>``; a Capsule is a box and two cylinders) added as visual slabs of each
+        region's shape, spanning z in [0, 0.1] below the mass, and a top camera if it has none.
+
+        The terminal test is the exact analytic one on these regions (``RegionTerminals``);
+        tests/test_puddle.py shows MuJoCo's collision detection on these geoms gives the same
+        verdicts.
+
+        Raises:
+            ModelError: the file is missing or does not parse, or already has such geoms.
+        """
         path = self.model_path
         spec = load_spec(path)
         taken = {g.name for g in spec.geoms}
@@ -254,9 +270,7 @@ class PuddleWorld(Robot):
         add_region_geom(spec, self.goal, "goal", GOAL_RGBA, 0.06)
         for i, puddle in enumerate(self.puddles):
             add_region_geom(spec, puddle, f"puddle_{i}", PUDDLE_RGBA, 0.05 + 0.002 * i)
-        model = compile_spec(spec, path)
-        check_point_mass(model, path, servos)
-        return model
+        return spec
 
     def _add_camera(self, spec: mujoco.MjSpec) -> None:
         """A top-down camera named ``camera`` that sees the whole state space (for videos)."""

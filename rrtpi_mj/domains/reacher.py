@@ -9,11 +9,12 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.pd import PDController
-from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, use_position_servos
 from rrtpi_mj.domains.joints import JointGroup
+from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, use_position_servos
 from rrtpi_mj.domains.robot import Robot, as_regions, check_regions
 from rrtpi_mj.domains.terminals import GeomTerminals
 from rrtpi_mj.errors import ConfigurationError
@@ -73,7 +74,7 @@ def reacher_xml_path() -> str:
 
 
 def reacher_spec(
-    target: Sequence[float], target_radius: float, obstacles: Sequence[Region], spec: mujoco.MjSpec | None = None
+    target: ArrayLike, target_radius: float, obstacles: Sequence[Region], spec: mujoco.MjSpec | None = None
 ) -> mujoco.MjSpec:
     """The reacher scene as an MjSpec: dm_control's arm with position servos (``KP``, ``KV``) and
     the implicitfast integrator, the target moved, a ``fingertip`` site at the finger body's
@@ -94,7 +95,7 @@ def reacher_spec(
     use_position_servos(spec, JOINTS, KP, KV)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     geom = spec.geom("target")
-    geom.pos = [*(float(c) for c in target), float(geom.pos[2])]
+    geom.pos = [*(float(c) for c in np.asarray(target, dtype=float).reshape(2)), float(geom.pos[2])]
     geom.size = [float(target_radius), 0, 0]
     geom.rgba = list(TARGET_RGBA)
     tip = spec.body(FINGER).add_site()
@@ -259,7 +260,9 @@ class Reacher(Robot):
         # The reachable annulus: the wrist bent as far as it goes to fully stretched.
         fold = max(abs(low), abs(high))
         c, s = np.cos(fold), np.sin(fold)
-        bent_tip = self.links[0] + np.array([c * self.links[1][0] - s * self.links[1][1], s * self.links[1][0] + c * self.links[1][1]])
+        bent_tip = self.links[0] + np.array(
+            [c * self.links[1][0] - s * self.links[1][1], s * self.links[1][0] + c * self.links[1][1]]
+        )
         bent = float(np.hypot(*bent_tip))
         self.reach = (bent if fold < np.pi else abs(lengths[0] - lengths[1]), float(lengths.sum()))
 

@@ -19,7 +19,6 @@ module therefore only builds its model, its joint group, its detector and its co
 
 from __future__ import annotations
 
-import abc
 import functools
 import inspect
 from collections.abc import Callable, Mapping, Sequence
@@ -99,10 +98,10 @@ class Robot(Domain):
     #: what a hazard is called in messages and plots
     hazard_name: ClassVar[str] = "hazard"
     #: the unit of the planning states (and path lengths), and of the workspace, for what a person reads
-    state_unit: ClassVar[str] = "state units"
+    state_unit: str = "state units"
     workspace_unit: ClassVar[str] = "m"
     #: the model's camera for videos
-    camera: ClassVar[str]
+    camera: str
     #: the height (world z) at which the tree is drawn into the scene, and how far above it the path
     scene_z: ClassVar[float] = 0.0
     scene_lift: ClassVar[float] = 1e-3

@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rrtpi_mj.domains.base import Terminal, first_region_entry, padded_bounds
 from rrtpi_mj.domains.joints import JointGroup
@@ -265,7 +266,7 @@ class GeomTerminals(TerminalDetector):
         *,
         hazards: Sequence[str],
         site: str,
-        target: Sequence[float],
+        target: ArrayLike,
         target_radius: float,
         hold: np.ndarray | None = None,
         robot_geoms: Sequence[str] | None = None,
@@ -304,9 +305,7 @@ class GeomTerminals(TerminalDetector):
         self._site_id = self._model.site(site).id
         self._robot_ids = frozenset(self._model.geom(n).id for n in robot_names)
         self._hazard_ids = frozenset(self._model.geom(n).id for n in hazard_names)
-        self._hold = (
-            self._model.qpos0.copy() if hold is None else np.asarray(hold, dtype=float).reshape(self._model.nq)
-        )
+        self._hold = self._model.qpos0.copy() if hold is None else np.asarray(hold, dtype=float).reshape(self._model.nq)
         self._batch_datas: list[mujoco.MjData] | None = None
 
     @staticmethod
@@ -327,19 +326,19 @@ class GeomTerminals(TerminalDetector):
         body_moves = np.zeros(model.nbody, bool)
         for body in range(1, model.nbody):  # parents come before children in MuJoCo's order
             body_moves[body] = body in moving or body_moves[model.body_parentid[body]]
-        names = []
+        found: list[str] = []
         for g in range(model.ngeom):
             collides = model.geom_contype[g] != 0 or model.geom_conaffinity[g] != 0
             if body_moves[model.geom_bodyid[g]] and collides:
-                names.append(model.geom(g).name or "")
-        if not names or any(n == "" for n in names):
-            unnamed = sum(n == "" for n in names)
-            why = f"{unnamed} of them have no name" if names else "none has a non-zero contype or conaffinity"
+                found.append(model.geom(g).name or "")
+        if not found or any(n == "" for n in found):
+            unnamed = sum(n == "" for n in found)
+            why = f"{unnamed} of them have no name" if found else "none has a non-zero contype or conaffinity"
             raise ModelError(
                 f"{where}: cannot take the robot's collision geoms from the bodies the planned joints move ({why}); "
                 "name the geoms and pass robot_geoms=[...]"
             )
-        return tuple(n for n in names if n not in hazards)
+        return tuple(n for n in found if n not in hazards)
 
     @property
     def hold(self) -> np.ndarray:
@@ -370,6 +369,8 @@ class GeomTerminals(TerminalDetector):
     #: from this many states on, ``classify`` runs in C (``mujoco.rollout`` of the sensor twin,
     #: over every core) instead of a Python loop of mj_kinematics + mj_collision
     BATCH = 32
+    #: from this many states on, the batch is spread over every core
+    THREADED = 512
 
     def classify(self, states: np.ndarray) -> np.ndarray:
         states = np.asarray(states, dtype=float).reshape(-1, self.joints.dim)
@@ -404,7 +405,11 @@ class GeomTerminals(TerminalDetector):
         offset = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
         init = np.tile(self._template, (len(states), 1))
         init[:, offset + self.joints.qpos_adr] = states
-        _, sensors = rollout.rollout(model, self._batch_datas, init, np.zeros((len(states), 1, model.nu)), nstep=1)
+        # Threads pay off from a few hundred states on; a smaller batch runs on one MjData.
+        threaded = len(states) >= self.THREADED and len(self._batch_datas) > 1
+        datas = self._batch_datas if threaded else self._batch_datas[0]
+        controls = np.zeros((len(states), 1, model.nu))
+        _, sensors = rollout.rollout(model, datas, init, controls, nstep=1, persistent_pool=threaded)
         found, depth, site = sensors[:, 0, 0], sensors[:, 0, 1], sensors[:, 0, 2:5]
         hazard = (found > 0) & (depth < 0)
         goal = np.sum((site - self.target) ** 2, axis=1) < self.target_radius**2
@@ -483,7 +488,9 @@ def _sensor_twin(twin: mujoco.MjSpec, site: str) -> mujoco.MjModel:
     spec.option.iterations = 0
     spec.option.ls_iterations = 0
     spec.option.disableflags |= int(
-        mujoco.mjtDisableBit.mjDSBL_ACTUATION | mujoco.mjtDisableBit.mjDSBL_GRAVITY | mujoco.mjtDisableBit.mjDSBL_WARMSTART
+        mujoco.mjtDisableBit.mjDSBL_ACTUATION
+        | mujoco.mjtDisableBit.mjDSBL_GRAVITY
+        | mujoco.mjtDisableBit.mjDSBL_WARMSTART
     )
     hits = spec.add_sensor()
     hits.type = mujoco.mjtSensor.mjSENS_CONTACT

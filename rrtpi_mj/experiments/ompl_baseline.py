@@ -428,14 +428,17 @@ def sample_goal_states(
     qpos_adr = np.asarray(qpos_adr, dtype=int).reshape(-1)
     joints = []
     for adr in qpos_adr:
-        ids = np.flatnonzero((model.jnt_qposadr == adr) & np.isin(model.jnt_type, (mujoco.mjtJoint.mjJNT_HINGE,
-                                                                                    mujoco.mjtJoint.mjJNT_SLIDE)))
+        ids = np.flatnonzero(
+            (model.jnt_qposadr == adr)
+            & np.isin(model.jnt_type, (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE))
+        )
         if len(ids) != 1:
             raise ModelError(f"qpos address {adr} is not a hinge or slide joint's: plan only 1-dof joints")
         joints.append(int(ids[0]))
     limited = np.asarray([bool(model.jnt_limited[j]) for j in joints])
-    unlimited_hinge = np.asarray([model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and not limited[k]
-                                  for k, j in enumerate(joints)])
+    unlimited_hinge = np.asarray(
+        [model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE and not limited[k] for k, j in enumerate(joints)]
+    )
     if np.any(~limited & ~unlimited_hinge):
         raise ModelError("an unlimited slide joint has no range to sample IK starts from: give it a range")
     low = np.where(limited, [model.jnt_range[j][0] for j in joints], -math.pi)
@@ -464,8 +467,9 @@ def sample_goal_states(
             # The target takes the site's current orientation: the task error is then the pure position error.
             rotation = mink.SO3.from_matrix(data.site_xmat[site_id].reshape(3, 3))
             task.set_target(mink.SE3.from_rotation_and_translation(rotation, target))
-            velocity = mink.solve_ik(configuration, [task], 1.0, "daqp", damping=1e-3, limits=limits,
-                                     constraints=constraints)
+            velocity = mink.solve_ik(
+                configuration, [task], 1.0, "daqp", damping=1e-3, limits=limits, constraints=constraints
+            )
             configuration.integrate_inplace(velocity, 1.0)
         state = configuration.q[qpos_adr].copy()
         state = np.where(unlimited_hinge, _wrap_pi(state), state)

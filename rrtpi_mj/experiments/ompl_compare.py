@@ -91,9 +91,16 @@ def compare_with_ompl(
         result = RRTPI(robot, samples=samples, seed=int(seed)).run(iterations=iterations)
         plan = result.plan(seed=int(seed), starts=plan_starts)
         rrtpi_s = time.perf_counter() - started
-        common = dict(seed=int(seed), resolution=resolution)
         connect = plan_ompl(
-            robot.space, robot.start, is_valid, is_goal, goals, planner="RRTConnect", time_limit=rrtpi_s, **common
+            robot.space,
+            robot.start,
+            is_valid,
+            is_goal,
+            goals,
+            planner="RRTConnect",
+            time_limit=rrtpi_s,
+            seed=int(seed),
+            resolution=resolution,
         )
         star = plan_ompl(
             robot.space,
@@ -104,7 +111,8 @@ def compare_with_ompl(
             planner="RRTstar",
             time_limit=star_factor * rrtpi_s,
             simplify=False,
-            **common,
+            seed=int(seed),
+            resolution=resolution,
         )
         record = OmplComparison(
             seed=int(seed),
@@ -128,7 +136,8 @@ def compare_with_ompl(
 def comparison_table(records: Sequence[OmplComparison]) -> str:
     """A Markdown table: one row per seed, then success rates and medians."""
     head = (
-        "| seed | RRTPI plan | RRTPI tree path | RRTPI s | RRT-Connect | RRT-Connect s | RRT* | RRT* s | plan / RRT* |\n"
+        "| seed | RRTPI plan | RRTPI tree path | RRTPI s | RRT-Connect | RRT-Connect s | RRT* | RRT* s "
+        "| plan / RRT* |\n"
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
     )
 
@@ -137,7 +146,8 @@ def comparison_table(records: Sequence[OmplComparison]) -> str:
 
     rows = [
         f"| {r.seed} | {num(r.rrtpi_plan_length)} | {num(r.rrtpi_tree_length)} | {r.rrtpi_s:.1f} | "
-        f"{num(r.connect_length)} | {r.connect_s:.1f} | {num(r.star_length)} | {r.star_s:.1f} | {num(r.ratio_to_star)} |"
+        f"{num(r.connect_length)} | {r.connect_s:.1f} | {num(r.star_length)} | {r.star_s:.1f} | "
+        f"{num(r.ratio_to_star)} |"
         for r in records
     ]
     n = len(records)
@@ -152,7 +162,8 @@ def comparison_table(records: Sequence[OmplComparison]) -> str:
     summary = (
         f"| reached | {rate([r.rrtpi_reached for r in records])} | | {median([r.rrtpi_s for r in records])} | "
         f"{rate([r.connect_solved for r in records])} | | {rate([r.star_solved for r in records])} | | |\n"
-        f"| median | {median([r.rrtpi_plan_length for r in records])} | {median([r.rrtpi_tree_length for r in records])} "
+        f"| median | {median([r.rrtpi_plan_length for r in records])} "
+        f"| {median([r.rrtpi_tree_length for r in records])} "
         f"| | {median([r.connect_length for r in records])} | | {median([r.star_length for r in records])} | | "
         f"{median([r.ratio_to_star for r in records])} |"
     )
@@ -161,4 +172,6 @@ def comparison_table(records: Sequence[OmplComparison]) -> str:
 
 def records_to_json(records: Sequence[OmplComparison]) -> list[dict[str, Any]]:
     """The records as JSON-able dicts (NaN as None)."""
-    return [{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in asdict(r).items()} for r in records]
+    return [
+        {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in asdict(r).items()} for r in records
+    ]

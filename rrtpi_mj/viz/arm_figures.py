@@ -27,7 +27,7 @@ def hazard_boxes(domain: Any) -> list[tuple[str, np.ndarray, np.ndarray]]:
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     out = []
-    for name in domain.hazards:
+    for name in domain.hazard_geoms:
         gid = model.geom(name).id
         centre, rot = data.geom_xpos[gid], data.geom_xmat[gid].reshape(3, 3)
         if int(model.geom_type[gid]) == int(mujoco.mjtGeom.mjGEOM_BOX):
@@ -43,17 +43,16 @@ def hazard_boxes(domain: Any) -> list[tuple[str, np.ndarray, np.ndarray]]:
 
 def _draw_plane(ax: Any, domain: Any, h: int, v: int, tree_sites: np.ndarray, traces: list[tuple]) -> None:
     for _name, lo, hi in hazard_boxes(domain):
-        ax.add_patch(
-            Rectangle((lo[h], lo[v]), hi[h] - lo[h], hi[v] - lo[v], facecolor="#6b7080", alpha=0.45, edgecolor="#3d404a")
-        )
+        corner, width, height = (lo[h], lo[v]), hi[h] - lo[h], hi[v] - lo[v]
+        ax.add_patch(Rectangle(corner, width, height, facecolor="#6b7080", alpha=0.45, edgecolor="#3d404a"))
     ax.scatter(tree_sites[:, h], tree_sites[:, v], s=1, color=TREE_COLOR, label="tree nodes (site)", zorder=2)
     for sites, color, label in traces:
         ax.plot(sites[:, h], sites[:, v], color=color, linewidth=2.0, label=label, zorder=4)
         ax.plot(sites[0, h], sites[0, v], "o", color=color, markersize=4, zorder=5)
     target = np.asarray(domain.target)
-    ax.add_patch(
-        Circle((target[h], target[v]), domain.target_radius, facecolor="#3cb44b", alpha=0.7, edgecolor="#1e7a2e", zorder=6)
-    )
+    goal = Circle((target[h], target[v]), domain.target_radius, facecolor="#3cb44b", alpha=0.7, edgecolor="#1e7a2e")
+    goal.set_zorder(6)
+    ax.add_patch(goal)
     ax.set_xlabel(f"{_AXIS[h]} (m)")
     ax.set_ylabel(f"{_AXIS[v]} (m)")
     ax.set_aspect("equal")
@@ -97,7 +96,8 @@ def save_arm_figures(result: Any, out_dir: str | Path, *, dpi: int = 110, plan: 
 
     fig = Figure(figsize=(6.4, 4.2))
     ax = fig.add_subplot()
-    for states, color, label in [(path, PATH_COLOR, "best tree path"), *([(plan.path, PLAN_COLOR, "plan")] if plan else [])]:
+    paths = [(path, PATH_COLOR, "best tree path"), *([(plan.path, PLAN_COLOR, "plan")] if plan else [])]
+    for states, color, label in paths:
         states = np.asarray(states, dtype=float)
         steps = domain.space.distance(states[:-1], states[1:]) if len(states) > 1 else np.zeros(0)
         along = np.concatenate([[0.0], np.cumsum(steps)])
