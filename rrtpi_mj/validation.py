@@ -9,7 +9,16 @@ import numpy as np
 
 from rrtpi_mj.errors import ConfigurationError
 
-__all__ = ["MAX_COORDINATE", "MIN_SPAN", "MIN_STEP", "bounded_float", "check_box", "finite_float", "positive_int"]
+__all__ = [
+    "MAX_COORDINATE",
+    "MIN_SPAN",
+    "MIN_STEP",
+    "bounded_float",
+    "check_box",
+    "finite_float",
+    "positive_int",
+    "vector3",
+]
 
 #: the largest magnitude of a state-space bound: beyond it squared distances overflow, or a
 #: step loses every digit it needs
@@ -101,3 +110,14 @@ def check_box(low: np.ndarray, high: np.ndarray, what: str) -> float:
             f"({MIN_SPAN:g} x max(1, largest |bound|)); widen them"
         )
     return max(float(np.max(high - low)), magnitude)
+
+
+def vector3(value: object, name: str) -> np.ndarray:
+    """``value`` as three finite floats (a point in metres), or a ConfigurationError naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{name} must be three numbers (x, y, z), got {value!r}") from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ConfigurationError(f"{name} must be three finite numbers (x, y, z), got {value!r}")
+    return arr

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -51,7 +52,7 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     header = (
         f"# RRTPI on the Jaco ({args.preset}, {args.controller}) against OMPL\n\n"
-        f"Measured {time.strftime('%Y-%m-%d')} on {platform.node() or 'this machine'} ({platform.processor() or '?'}), "
+        f"Measured {time.strftime('%Y-%m-%d')} on {platform.node() or 'this machine'} ({os.cpu_count()} cores), "
         f"{time.time() - started:.0f} s in all, by `python scripts/ompl_compare.py --preset {args.preset} "
         f"--controller {args.controller} --seeds {args.seeds} --samples {args.samples} --iterations {args.iterations} "
         f"--star-factor {args.star_factor:g}`.\n\n"

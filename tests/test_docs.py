@@ -422,6 +422,8 @@ def test_the_runner_finds_drift(tmp_path, capsys):
         "--particles",
         "400",
         "--quiet",
+        "--policy-starts",
+        "0",
     ]
     assert shrink_cli(["run", "puddle", "--resume", "runs/x"]) == ["run", "puddle", "--resume", "runs/x"]
     assert "--budgets" not in shrink_cli(["run", "puddle"]) and "--size" in shrink_cli(["render", "runs/x"])

@@ -36,11 +36,18 @@ def dense(robot, path: np.ndarray, spacing: float = 2e-3) -> np.ndarray:
     return robot.space.normalize(np.concatenate(pieces))
 
 
-def assert_feasible(robot, best: OptimalPath) -> None:
+def assert_feasible(robot, best: OptimalPath, *, fingertip: bool = False) -> None:
     """The path starts at the start, no sampled state lies in a hazard, it ends in the goal, and
-    its length is the state space's path length."""
+    its length is the state space's path length. ``fingertip``: hazards tested on the fingertip
+    alone (analytic regions on the robot's fingertip), as ``links=False`` plans; otherwise the
+    robot's own test (every link, MuJoCo's collision detection)."""
     np.testing.assert_allclose(best.path[0], robot.space.normalize(robot.start), atol=1e-12)
-    codes = robot.classify(dense(robot, best.path))
+    classify = robot.classify
+    if fingertip:
+        from rrtpi_mj.domains.terminals import RegionTerminals
+
+        classify = RegionTerminals(robot.goal, robot.hazards, point=robot.workspace).classify
+    codes = classify(dense(robot, best.path))
     assert not np.any(codes == Terminal.HAZARD), "the path enters a hazard"
     assert robot.classify(best.path[-1:])[0] == Terminal.GOAL, "the path ends in the goal"
     assert robot.space.path_length(best.path) == pytest.approx(best.length, rel=1e-12)
@@ -145,7 +152,7 @@ def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice(lin
             if links:
                 assert_link_free(arm, best)
             else:
-                assert_feasible(arm, best)
+                assert_feasible(arm, best, fingertip=True)
             assert best.lower_bound <= high + SLACK and low <= best.length + SLACK
         assert fine.error_bound < coarse.error_bound
         assert fine.error_bound < 0.015
@@ -392,7 +399,9 @@ def test_geometry_that_mujoco_contradicts_is_refused():
     moved = mujoco.MjSpec.from_file(xml)
     moved.body("hand").pos = [0.13, 0, 0]  # MuJoCo's elbow is no longer the robot's
     arm.model = moved.compile()
-    with pytest.raises(ConfigurationError, match="not MuJoCo's"):
+    # The robot's fingertip is MuJoCo's own kinematics (of the model it holds), so its links no
+    # longer match the model either way round.
+    with pytest.raises(ConfigurationError, match="not MuJoCo's|not the one grid_optimal_path assumes"):
         grid_optimal_path(arm, 32)
 
 
@@ -402,7 +411,12 @@ def test_a_start_touched_by_the_hand_alone_is_refused_only_with_links():
     mid = 0.5 * (elbow + hand_end) + 0.015 * np.array([-math.sin(0.5), math.cos(0.5)])
     blocker = Disc(tuple(mid), 0.008)
     assert link_hazard(np.array([0.0, 0.5]), [blocker]) and not link_hazard(np.array([0.0, 0.5]), [blocker], False)
-    arm = Reacher(start=(0.0, 0.5), target=(-0.15, 0.10), target_radius=0.05, obstacles=[blocker])
+    # The robot itself refuses the start now that every link counts...
+    with pytest.raises(ConfigurationError, match="lies inside an obstacle"):
+        Reacher(start=(0.0, 0.5), target=(-0.15, 0.10), target_radius=0.05, obstacles=[blocker])
+    # ...and so does grid_optimal_path on a robot whose obstacle list is swapped after the check.
+    arm = Reacher(start=(0.0, 0.5), target=(-0.15, 0.10), target_radius=0.05)
+    arm.hazards = (blocker,)
     with pytest.raises(ConfigurationError, match="hand touches one"):
         grid_optimal_path(arm, 64)
     assert_link_free(arm, grid_optimal_path(arm, 64, links=False), links=False)

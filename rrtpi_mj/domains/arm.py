@@ -18,7 +18,7 @@ from rrtpi_mj.domains.mjcf import compile_spec, load_spec
 from rrtpi_mj.domains.robot import Robot
 from rrtpi_mj.domains.terminals import GeomTerminals, match_geoms
 from rrtpi_mj.errors import ConfigurationError, ModelError
-from rrtpi_mj.validation import finite_float
+from rrtpi_mj.validation import finite_float, vector3
 
 __all__ = ["MjcfArm", "servo_gains"]
 
@@ -191,7 +191,9 @@ class MjcfArm(Robot):
         if isinstance(hazards, str):
             hazards = [h.strip() for h in hazards.split(",") if h.strip()]
         if site is None or not str(site).strip():
-            raise ConfigurationError("name the site that must reach the goal (site=...)")
+            raise ConfigurationError(
+                "name the site that must reach the goal (site=... in Python, --site on the command line)"
+            )
         self.site = str(site)
         plain = compile_spec(spec.copy(), where)
         self.joints = JointGroup.from_model(plain, joints, where=where)
@@ -283,7 +285,9 @@ class MjcfArm(Robot):
         if isinstance(model, mujoco.MjSpec):
             return model.copy(), "the given MjSpec"
         if model is None:
-            raise ConfigurationError("give the arm's model: an MJCF file path or a mujoco.MjSpec (model=...)")
+            raise ConfigurationError(
+                "give the arm's model: an MJCF file path or a mujoco.MjSpec (model=..., or --model)"
+            )
         path = Path(model).expanduser()
         self._args["model"] = str(path.resolve()) if path.exists() else str(model)
         return load_spec(path), f"MJCF model {str(model)!r}"
@@ -303,13 +307,11 @@ class MjcfArm(Robot):
             mujoco.mj_kinematics(model, data)
             return data.geom_xpos[gid].copy(), float(model.geom_size[gid, 0])
         if target is None or radius is None:
-            raise ConfigurationError("give the goal: target=(x, y, z) and target_radius=r in metres, or goal_geom")
-        try:
-            centre = np.asarray(target, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise ConfigurationError(f"target must be three numbers (x, y, z), got {target!r}") from None
-        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
-            raise ConfigurationError(f"target must be three finite numbers (x, y, z), got {target!r}")
+            raise ConfigurationError(
+                "give the goal: target=(x, y, z) and target_radius=r in metres, or goal_geom "
+                "(--target X,Y,Z --target-radius R or --goal-geom NAME on the command line)"
+            )
+        centre = vector3(target, "target")
         r = finite_float(radius, "target_radius")
         if r <= 0:
             raise ConfigurationError(f"target_radius must be a positive number of metres, got {radius!r}")

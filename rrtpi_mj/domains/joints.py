@@ -80,7 +80,7 @@ class JointGroup:
             names = [n.strip() for n in names.split(",") if n.strip()]
         names = tuple(str(n) for n in names)
         if not names:
-            raise ConfigurationError("name at least one joint to plan over")
+            raise ConfigurationError("name at least one joint to plan over (joints=[...], or --joints J1,J2)")
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             raise ConfigurationError(f"joint(s) {repeated} are named more than once; name each planned joint once")

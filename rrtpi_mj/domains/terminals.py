@@ -30,6 +30,7 @@ from rrtpi_mj.domains.base import Terminal, first_region_entry, padded_bounds
 from rrtpi_mj.domains.joints import JointGroup
 from rrtpi_mj.errors import ConfigurationError, ModelError
 from rrtpi_mj.regions import Region
+from rrtpi_mj.validation import vector3
 
 __all__ = ["GeomTerminals", "RegionTerminals", "Stop", "TerminalDetector", "match_geoms"]
 
@@ -279,7 +280,7 @@ class GeomTerminals(TerminalDetector):
             raise ModelError(f"{where} has no site named {site!r}; its sites are {sites or 'none'}")
         hazard_names = match_geoms(model, list(hazards), "hazard(s)") if len(hazards) else ()
         robot_names = self._robot_geoms(model, joints, robot_geoms, set(hazard_names), where)
-        self.target = _vector3(target, "target")
+        self.target = vector3(target, "target")
         radius = float(target_radius)
         if not np.isfinite(radius) or radius <= 0:
             raise ConfigurationError(f"target_radius must be a positive number of metres, got {target_radius!r}")
@@ -507,13 +508,3 @@ def _sensor_twin(twin: mujoco.MjSpec, site: str) -> mujoco.MjModel:
     if list(model.sensor_dim) != [2, 3]:  # pragma: no cover - a MuJoCo whose contact sensor differs
         raise ModelError(f"the contact sensor gives {list(model.sensor_dim)} numbers, expected [2, 3]")
     return model
-
-
-def _vector3(value: object, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} must be three numbers (x, y, z), got {value!r}") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ConfigurationError(f"{name} must be three finite numbers (x, y, z), got {value!r}")
-    return arr
