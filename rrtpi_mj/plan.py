@@ -181,6 +181,10 @@ class _Simulator:
         self.stall = stall
         self.rng = rng
         self.extensions = 0
+        #: an approach counts as new only when it is nearer by at least this: a controller whose
+        #: extensions creep toward an aim by ever smaller moves (mink near an arm's singular,
+        #: stretched pose) would otherwise never stall and run to its budget in tiny steps
+        self.approach = float(getattr(domain, "min_move", 0.0) or 0.0)
 
     def is_goal(self, states: np.ndarray) -> np.ndarray:
         return np.asarray(self.domain.classify(np.asarray(states, dtype=float).reshape(-1, self.space.dim))) == _GOAL
@@ -250,7 +254,7 @@ class _Simulator:
                 trace[int(row)].append(end.copy())
             active[rows[~valid]] = False
             gap = space.distance(state[moved], aims[moved])
-            closer = gap < best[moved]
+            closer = gap < best[moved] - self.approach
             best[moved] = np.where(closer, gap, best[moved])
             since[moved] = np.where(closer, 0, since[moved] + 1)
             stop = (codes[moved] != 0) | (since[moved] >= self.stall) | (lengths[moved] > budgets[moved])
@@ -401,7 +405,7 @@ def plan_path(
         spacing: a candidate steers through aims this far apart on the straight line (in the
             state space) from its first state to its last (default: the median length of an
             extension of the executed tree path, so that each aim is about one extension
-            away). A controller that does not move straight in the state space (e.g. one
+            away; at least a quarter of ``domain.policy_radius``). A controller that does not move straight in the state space (e.g. one
             that steers an arm's fingertip) then follows the straight line closely.
 
     Returns:
@@ -464,6 +468,12 @@ def plan_path(
     if spacing is None:
         moves = np.diff(chain.cum)
         step = float(np.median(moves)) if len(moves) else size
+        # ...but never below a quarter of the policy's radius: a controller that steers an arm's
+        # fingertip makes many tiny joint-space moves near a singular pose, and aims a hair
+        # apart would cost a leg thousands of extensions (mink on the reacher: 0.0015 rad).
+        radius = domain.policy_radius
+        if radius is not None and np.isfinite(radius) and radius > 0:
+            step = max(step, 0.25 * float(radius))
     else:
         step = _positive_option(spacing, 0.0, "spacing")
     counts = {"shortcuts_tried": 0, "shortcuts_accepted": 0, "goal_moves_tried": 0, "goal_moves_accepted": 0}
