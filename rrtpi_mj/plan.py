@@ -405,8 +405,9 @@ def plan_path(
         spacing: a candidate steers through aims this far apart on the straight line (in the
             state space) from its first state to its last (default: the median length of an
             extension of the executed tree path, so that each aim is about one extension
-            away; at least a quarter of ``domain.policy_radius``). A controller that does not move straight in the state space (e.g. one
-            that steers an arm's fingertip) then follows the straight line closely.
+            away; at least a quarter of ``domain.policy_radius``). A controller that does not
+            move straight in the state space (e.g. one that steers an arm's fingertip) then
+            follows the straight line closely.
 
     Returns:
         The Plan. Its length is never more than the tree path's executed length when both

@@ -215,7 +215,7 @@ class MjcfArm(Robot):
         self.model = self._build(spec, plain, kp, kv, bool(gravcomp), pose, where)
         self.hold_qpos = hold_qpos
         self.terminals = GeomTerminals(
-            self._spec,
+            spec,  # as _build edited it into the physics model
             self.joints,
             hazards=list(hazards),
             site=self.site,
@@ -225,7 +225,6 @@ class MjcfArm(Robot):
             robot_geoms=robot_geoms,
             where=where,
         )
-        del self._spec  # an MjSpec does not pickle; the terminals keep their compiled twin
         self.hazard_geoms = self.terminals.hazard_geoms
         cameras = [self.model.camera(i).name for i in range(self.model.ncam)]
         self.camera = cameras[0] if cameras else ""
@@ -341,7 +340,8 @@ class MjcfArm(Robot):
         pose: np.ndarray,
         where: str,
     ) -> mujoco.MjModel:
-        """The physics model: servos, gravity compensation, implicitfast, the target drawn."""
+        """The physics model: ``spec`` edited in place (servos, gravity compensation, implicitfast,
+        the target drawn) and compiled."""
         own = self._own_servos(plain)
         if own is None or kp is not None or kv is not None:
             servoed = [j for j in range(plain.njnt) if int(plain.jnt_type[j]) in _MOVABLE and plain.joint(j).name]
@@ -374,7 +374,6 @@ class MjcfArm(Robot):
         marker.rgba = list(TARGET_RGBA)
         marker.contype = 0
         marker.conaffinity = 0
-        self._spec = spec
         model = compile_spec(spec, where)
         if own is not None and kp is None and kv is None:
             self._actuators = own
