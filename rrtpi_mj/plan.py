@@ -174,17 +174,19 @@ class _Batch:
 class _Simulator:
     """Runs legs through ``domain.extend`` and counts the extensions."""
 
-    def __init__(self, domain: Domain, tolerance: float, stall: int, rng: np.random.Generator) -> None:
+    def __init__(
+        self, domain: Domain, tolerance: float, stall: int, rng: np.random.Generator, approach: float = 0.0
+    ) -> None:
         self.domain = domain
         self.space = domain.space
         self.tolerance = tolerance
         self.stall = stall
         self.rng = rng
         self.extensions = 0
-        #: an approach counts as new only when it is nearer by at least this: a controller whose
-        #: extensions creep toward an aim by ever smaller moves (mink near an arm's singular,
-        #: stretched pose) would otherwise never stall and run to its budget in tiny steps
-        self.approach = float(getattr(domain, "min_move", 0.0) or 0.0)
+        #: an approach counts as new only when it is nearer by at least this (the domain's
+        #: min_move): a controller whose extensions creep toward an aim by ever smaller moves
+        #: (mink near an arm's singular, stretched pose) would otherwise never stall
+        self.approach = approach
 
     def is_goal(self, states: np.ndarray) -> np.ndarray:
         return np.asarray(self.domain.classify(np.asarray(states, dtype=float).reshape(-1, self.space.dim))) == _GOAL
@@ -448,7 +450,7 @@ def plan_path(
     stall = positive_int(stall, "stall")
 
     choose_rng, motion_rng = rng.spawn(2)
-    sim = _Simulator(domain, tol, stall, motion_rng)
+    sim = _Simulator(domain, tol, stall, motion_rng, approach=min_move)
     start = path[0]
     tree_terminal = int(np.asarray(domain.classify(path[-1:]))[0])
     # The first plan: the tree path executed node by node (each leg may travel twice its distance).

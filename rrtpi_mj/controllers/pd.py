@@ -14,10 +14,20 @@ from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.validation import positive_int
 
-__all__ = ["PDController"]
+__all__ = ["PDController", "is_position_servo"]
 
 # Batches at least this large are spread over all cores by mujoco.rollout's thread pool.
 _THREADED_BATCH = 16
+
+
+def is_position_servo(model: mujoco.MjModel, actuator: int) -> bool:
+    """Whether the actuator is a ``<position>`` servo on a joint: affine bias, kp > 0."""
+    return bool(
+        model.actuator_trntype[actuator] == mujoco.mjtTrn.mjTRN_JOINT
+        and model.actuator_biastype[actuator] == mujoco.mjtBias.mjBIAS_AFFINE
+        and model.actuator_gainprm[actuator, 0] > 0
+        and model.actuator_biasprm[actuator, 1] < 0
+    )
 
 
 class PDController(LocalController):
@@ -73,13 +83,7 @@ class PDController(LocalController):
             if not 0 <= i < model.nu:
                 raise ConfigurationError(f"actuator id {i} is out of range: the model has {model.nu} actuators")
             joint = model.actuator_trnid[i, 0]
-            is_servo = (
-                model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT
-                and model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
-                and model.actuator_gainprm[i, 0] > 0
-                and model.actuator_biasprm[i, 1] < 0
-            )
-            if not is_servo or model.jnt_qposadr[joint] != adr[k]:
+            if not is_position_servo(model, i) or model.jnt_qposadr[joint] != adr[k]:
                 raise ConfigurationError(
                     f"actuator {i} ({model.actuator(i).name!r}) must be a <position> servo with "
                     f"kp > 0 on the joint of planning coordinate {k}"

@@ -12,9 +12,9 @@ import numpy as np
 
 from rrtpi_mj.assets import model_path
 from rrtpi_mj.controllers.base import LocalController
-from rrtpi_mj.controllers.pd import PDController
+from rrtpi_mj.controllers.pd import PDController, is_position_servo
 from rrtpi_mj.domains.joints import JointGroup
-from rrtpi_mj.domains.mjcf import compile_spec, load_spec
+from rrtpi_mj.domains.mjcf import compile_spec, load_spec, use_position_servos
 from rrtpi_mj.domains.robot import Robot
 from rrtpi_mj.domains.terminals import GeomTerminals, match_geoms
 from rrtpi_mj.errors import ConfigurationError, ModelError
@@ -350,17 +350,7 @@ class MjcfArm(Robot):
             default_kp, default_kv = servo_gains(plain, dofs, self.horizon, pose)
             gains_kp = self._gains(kp, default_kp, servoed, planned, "kp")
             gains_kv = self._gains(kv, default_kv, servoed, planned, "kv")
-            for actuator in list(spec.actuators):
-                spec.delete(actuator)
-            for j, p, v in zip(servoed, gains_kp, gains_kv, strict=True):
-                servo = spec.add_actuator()
-                servo.name = f"{plain.joint(j).name}_servo"
-                servo.target = plain.joint(j).name
-                servo.trntype = mujoco.mjtTrn.mjTRN_JOINT
-                servo.set_to_position(kp=float(p), kv=float(v))
-                servo.gear = [1.0, 0, 0, 0, 0, 0]
-                servo.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-                servo.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+            use_position_servos(spec, [plain.joint(j).name for j in servoed], gains_kp.tolist(), gains_kv.tolist())
         if gravcomp:
             for body in spec.bodies:
                 if body.name != "world":
@@ -390,12 +380,7 @@ class MjcfArm(Robot):
             found = [
                 i
                 for i in range(model.nu)
-                if model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT
-                and model.actuator_trnid[i, 0] == j
-                and model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
-                and model.actuator_gainprm[i, 0] > 0
-                and model.actuator_biasprm[i, 1] < 0
-                and model.actuator_gear[i, 0] == 1.0
+                if is_position_servo(model, i) and model.actuator_trnid[i, 0] == j and model.actuator_gear[i, 0] == 1.0
             ]
             if not found:
                 return None

@@ -300,8 +300,9 @@ class GeomTerminals(TerminalDetector):
             geom.gap = 0.0
         for element in [*twin.pairs, *twin.excludes]:
             twin.delete(element)
-        self._model = twin.compile()
-        self._batch_model = _sensor_twin(twin, site)
+        # One twin serves both paths: the Python loop only runs mj_kinematics and mj_collision
+        # on it, which its sensors and solver settings do not touch.
+        self._model = _sensor_twin(twin, site)
         self._data = mujoco.MjData(self._model)
         self._site_id = self._model.site(site).id
         self._robot_ids = frozenset(self._model.geom(n).id for n in robot_names)
@@ -395,7 +396,7 @@ class GeomTerminals(TerminalDetector):
         robot x hazard contact and the site's position."""
         from mujoco import rollout
 
-        model = self._batch_model
+        model = self._model
         if self._batch_datas is None:
             cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
             self._batch_datas = [mujoco.MjData(model) for _ in range(max(1, cores or 1))]
