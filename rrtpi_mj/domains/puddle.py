@@ -14,7 +14,7 @@ import numpy as np
 from rrtpi_mj.assets import model_path
 from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.kinematic import KinematicController
-from rrtpi_mj.controllers.pd import PDController
+from rrtpi_mj.controllers.pd import PDController, is_position_servo
 from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, model_file
 from rrtpi_mj.domains.robot import Robot, as_regions, check_regions
@@ -325,12 +325,7 @@ def check_point_mass(model: mujoco.MjModel, path: str | os.PathLike[str], servos
     for i, name in enumerate(JOINTS):
         joint_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
         on_joint = model.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[i, 0] == joint_id
-        servo = (
-            model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
-            and model.actuator_gainprm[i, 0] > 0
-            and model.actuator_biasprm[i, 1] < 0
-        )
-        if not (on_joint and servo):
+        if not (on_joint and is_position_servo(model, i)):
             label = model.actuator(i).name or f"#{i}"
             raise ModelError(
                 f"{where}: actuator {i} ({label}) must be a <position> servo with kp > 0 on joint {name!r} "
