@@ -24,42 +24,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import ConvexHull
 
+from rrtpi_mj import optimal_grid
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.optimum import OptimalPath
 from rrtpi_mj.regions import Box, Capsule, Disc, Region
 
 __all__ = ["OptimalPath", "closest_point", "closest_point_in_box", "optimal_path", "polygon", "shortest_path"]
 
 _EPS = 1e-9
-
-
-@dataclass(frozen=True)
-class OptimalPath:
-    """The shortest path, with a bound on its error.
-
-    Attributes:
-        path: (K, 2) a feasible path from the start to the goal's boundary, around the
-            circumscribed polygons (the exact shortest path when every obstacle is a Box).
-        length: its length, an upper bound on the optimum.
-        lower_bound: the shortest path's length around the inscribed polygons, a lower bound.
-        exact: whether every obstacle is a Box (then lower_bound == length).
-    """
-
-    path: np.ndarray
-    length: float
-    lower_bound: float
-    exact: bool
-
-    @property
-    def error_bound(self) -> float:
-        """The optimum lies in [length - error_bound, length]."""
-        return self.length - self.lower_bound
 
 
 def polygon(region: Region, segments: int = 128, *, outer: bool) -> np.ndarray:
@@ -290,9 +268,10 @@ def optimal_path(
             space), or its optimum cannot be found (see the two solvers).
     """
     if getattr(domain, "workspace_names", ()):
-        from rrtpi_mj.optimal_grid import DEFAULT_CELLS, grid_optimal_path  # imports this module
-
-        return grid_optimal_path(domain, DEFAULT_CELLS if cells is None else cells, links=links)
+        # through the package's attribute, so that a replaced grid_optimal_path (a test's) is the one called
+        return optimal_grid.grid_optimal_path(
+            domain, optimal_grid.DEFAULT_CELLS if cells is None else cells, links=links
+        )
     if domain.space.dim != 2 or any(domain.space.wrap) or not isinstance(getattr(domain, "goal", None), Region):
         raise ConfigurationError(
             f"optimal_path needs a point robot whose planar state is its workspace, or a robot with a "

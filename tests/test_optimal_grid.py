@@ -366,7 +366,8 @@ def assert_link_free(robot, best: OptimalPath, links: bool = True) -> None:
 
 
 def test_the_arm_geoms_match_mujoco_and_the_xml():
-    from rrtpi_mj.optimal_grid import _Kinematics, _mujoco_links
+    from rrtpi_mj.optimal_grid.kinematics import Kinematics as _Kinematics
+    from rrtpi_mj.optimal_grid.kinematics import mujoco_links as _mujoco_links
 
     arm = Reacher.preset("easy")
     links = {link.name: link for link in _mujoco_links(arm, _Kinematics(arm))}
@@ -444,7 +445,7 @@ def in_hull(x: np.ndarray, points: np.ndarray) -> bool:
 
 
 def test_exact_segment_distances_against_dense_sampling():
-    from rrtpi_mj.optimal_grid import _Shape
+    from rrtpi_mj.optimal_grid.shapes import Shape as _Shape
 
     rng = np.random.default_rng(7)
     t = np.linspace(0, 1, 4001)
