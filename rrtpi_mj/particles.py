@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.state_space import StateSpace
 from rrtpi_mj.validation import positive_int
 
 __all__ = ["PDF_KINDS", "GoalBiased", "ParticlePdf", "silverman_bandwidth"]

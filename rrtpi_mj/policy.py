@@ -123,8 +123,7 @@ class GreedyPolicy:
             self._directions: np.ndarray | None = np.column_stack([np.cos(angles), np.sin(angles)])
         else:
             self._directions = None  # random directions each step
-        self._low = np.where(space.wrap, -np.inf, space.low)
-        self._high = np.where(space.wrap, np.inf, space.high)
+        self._low, self._high = space.clip_bounds()
         self.node_candidates = positive_int(node_candidates, "node_candidates", minimum=0, maximum=MAX_CANDIDATES)
         self.nodes = None if nodes is None else _check_nodes(nodes, d)
 

@@ -29,9 +29,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
+from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.nearest import GrowingKDTree
+from rrtpi_mj.state_space import StateSpace
 from rrtpi_mj.validation import finite_float
 
 __all__ = [

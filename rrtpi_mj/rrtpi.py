@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
+from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import Experience, ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
 from rrtpi_mj.mdp import PAPER
@@ -18,6 +18,7 @@ from rrtpi_mj.plan import Plan, plan_tree
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
 from rrtpi_mj.rewire import check_rewire_factor
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, check_batch, construct_rrst
+from rrtpi_mj.state_space import StateSpace
 from rrtpi_mj.validation import finite_float, positive_int
 
 __all__ = ["BEST_LEAF_RULES", "DEFAULT_BEST", "RRTPI", "IterationRecord", "Progress", "Result", "best_leaf"]

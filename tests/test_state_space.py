@@ -330,3 +330,24 @@ def test_finite_segments_before_a_nan_are_still_tested():
     path = np.array([[[0.0, 0.5], [2.0, 0.5], [np.nan, np.nan]]])
     entry = first_region_entry(path, [Box((1, 0), (3, 1))], [1])
     assert entry.segment[0] == 0 and entry.code[0] == 1
+
+
+def test_clip_bounds_are_the_box_widened_with_wrapped_axes_open():
+    space = StateSpace((0.0, -math.pi, 2.0), (10.0, math.pi, 3.0), (False, True, False))
+    low, high = space.clip_bounds()
+    assert low.tolist() == [0.0, -math.inf, 2.0] and high.tolist() == [10.0, math.inf, 3.0]
+    low, high = space.clip_bounds(0.25)
+    assert low.tolist() == [-0.25, -math.inf, 1.75] and high.tolist() == [10.25, math.inf, 3.25]
+    # clipping keeps a wrapped coordinate as it is and pulls the others back onto the box
+    states = np.array([[-1.0, 7.0, 2.5], [11.0, -7.0, 3.5]])
+    assert np.clip(states, *space.clip_bounds()).tolist() == [[0.0, 7.0, 2.5], [10.0, -7.0, 3.0]]
+
+
+def test_state_space_has_its_own_module_and_the_old_paths_still_work():
+    import rrtpi_mj.domains
+    import rrtpi_mj.domains.base
+    import rrtpi_mj.state_space
+
+    assert rrtpi_mj.domains.StateSpace is rrtpi_mj.state_space.StateSpace
+    assert rrtpi_mj.domains.base.StateSpace is rrtpi_mj.state_space.StateSpace
+    assert StateSpace.__module__ == "rrtpi_mj.state_space"

@@ -6,7 +6,7 @@ import abc
 
 import numpy as np
 
-from rrtpi_mj.domains.base import StateSpace
+from rrtpi_mj.state_space import StateSpace
 
 __all__ = ["LocalController", "steer"]
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from rrtpi_mj.controllers.base import LocalController, steer
-from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.state_space import StateSpace
 
 __all__ = ["KinematicController"]
 

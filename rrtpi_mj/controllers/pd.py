@@ -10,8 +10,8 @@ import numpy as np
 from mujoco import rollout
 
 from rrtpi_mj.controllers.base import LocalController, steer
-from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.state_space import StateSpace
 from rrtpi_mj.validation import positive_int
 
 __all__ = ["PDController", "is_position_servo"]
@@ -125,8 +125,7 @@ class PDController(LocalController):
         self._data = data
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
         self._datas = [mujoco.MjData(model) for _ in range(max(1, cores or 1))]
-        self._low = np.where(space.wrap, -np.inf, space.low)
-        self._high = np.where(space.wrap, np.inf, space.high)
+        self._low, self._high = space.clip_bounds()
 
     @property
     def noise_dim(self) -> int:  # type: ignore[override]

@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 
 from rrtpi_mj.controllers.kinematic import KinematicController
-from rrtpi_mj.domains.base import Domain, StateSpace, Terminal, Transition
+from rrtpi_mj.domains.base import Domain, Terminal, Transition
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.state_space import StateSpace
 from rrtpi_mj.validation import MIN_STEP, check_box, finite_float
 
 __all__ = ["FreeSpace"]

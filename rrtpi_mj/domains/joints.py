@@ -10,8 +10,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError, ModelError
+from rrtpi_mj.state_space import StateSpace
 
 __all__ = ["JointGroup"]
 

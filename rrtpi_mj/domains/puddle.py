@@ -15,12 +15,12 @@ from rrtpi_mj.assets import model_path
 from rrtpi_mj.controllers.base import LocalController
 from rrtpi_mj.controllers.kinematic import KinematicController
 from rrtpi_mj.controllers.pd import PDController, is_position_servo
-from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.domains.mjcf import add_region_geom, compile_spec, load_spec, model_file
 from rrtpi_mj.domains.robot import Robot, as_regions, check_regions
 from rrtpi_mj.domains.terminals import RegionTerminals
 from rrtpi_mj.errors import ConfigurationError, ModelError
 from rrtpi_mj.regions import Box, Capsule, Region
+from rrtpi_mj.state_space import StateSpace
 from rrtpi_mj.validation import MIN_STEP, check_box
 
 __all__ = ["CONTROLLERS", "JOINTS", "PRESETS", "PuddleWorld", "check_point_mass", "point_mass_bounds"]

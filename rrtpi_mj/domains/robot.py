@@ -399,8 +399,8 @@ class Robot(Domain):
         # Regions are tested on the motion clipped into the bounds (the slack past them is
         # clipped back below anyway): a region that crosses the border is region ∩ space, and a
         # terminal next state always classifies as the region it entered.
-        next_states, codes, _ = self.stop(np.clip(path, self._low_free, self._high_free))
-        next_states = self.space.normalize(np.clip(next_states, self._low_free, self._high_free))
+        next_states, codes, _ = self.stop(np.clip(path, *self._free_bounds))
+        next_states = self.space.normalize(np.clip(next_states, *self._free_bounds))
         valid = ~diverged & inside & (self.space.distance(states, next_states) >= self.min_move)
         return Transition(next_states, self.reward_of(codes), codes, valid, diverged)
 
@@ -419,18 +419,13 @@ class Robot(Domain):
 
     @functools.cached_property
     def _motion_limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        slack = self.BOUNDS_SLACK * self.joint_step
-        wrap = np.asarray(self.space.wrap)
-        low, high = np.asarray(self.space.low) - slack, np.asarray(self.space.high) + slack
-        return low, high, wrap, np.where(wrap, self.space.period, np.inf)
+        # the wrapped coordinates' bounds (infinite) are not used: their turn is tested instead
+        low, high = self.space.clip_bounds(self.BOUNDS_SLACK * self.joint_step)
+        return low, high, np.asarray(self.space.wrap), self.space.period
 
     @functools.cached_property
-    def _low_free(self) -> np.ndarray:
-        return np.where(self.space.wrap, -np.inf, self.space.low)
-
-    @functools.cached_property
-    def _high_free(self) -> np.ndarray:
-        return np.where(self.space.wrap, np.inf, self.space.high)
+    def _free_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.space.clip_bounds()
 
     def config(self) -> dict[str, Any]:
         """A JSON-able description; ``from_config`` rebuilds the robot from it."""

@@ -46,8 +46,8 @@ from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.domains.base import StateSpace
 from rrtpi_mj.errors import ConfigurationError, ModelError
+from rrtpi_mj.state_space import StateSpace
 
 __all__ = ["PLANNERS", "OmplResult", "plan_ompl", "sample_goal_states"]
 
