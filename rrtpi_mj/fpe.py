@@ -12,7 +12,7 @@ from sklearn.base import clone
 from sklearn.tree import DecisionTreeRegressor, ExtraTreeRegressor
 
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.validation import positive_int
+from rrtpi_mj.validation import discount, positive_int
 
 __all__ = [
     "Experience",
@@ -339,8 +339,7 @@ def fitted_policy_evaluation(
             overflow to infinity).
     """
     states, next_states, rewards, terminal = _checked(experience)
-    if not 0 <= gamma < 1:
-        raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+    discount(gamma)  # checked only: gamma's own type (a float32, say) is what the loop uses
     if not (np.isfinite(tolerance) and tolerance >= 0):
         raise ConfigurationError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
     if patience is not None:

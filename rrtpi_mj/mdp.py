@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.validation import finite_float
+from rrtpi_mj.validation import discount, finite_float
 
 __all__ = ["CONTROL", "MDP", "MDPS", "PAPER", "get_mdp", "one_step_gain", "worst_return"]
 
@@ -83,9 +83,7 @@ class MDP:
         A control MDP's hazard reward follows the gamma and step reward in use, so that it
         stays below the worst return of every path.
         """
-        g = self.gamma if gamma is None else finite_float(gamma, "gamma")
-        if not 0 <= g < 1:
-            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        g = discount(self.gamma if gamma is None else gamma)
         step = self.step_reward if step_reward is None else finite_float(step_reward, "step_reward")
         goal = self.goal_reward if goal_reward is None else finite_float(goal_reward, "goal_reward")
         if hazard_reward is not None:

@@ -23,7 +23,7 @@ import numpy as np
 from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction
-from rrtpi_mj.validation import finite_float, positive_int
+from rrtpi_mj.validation import discount, finite_float, positive_int
 
 __all__ = ["GreedyPolicy", "PolicyEvaluation", "Rollout", "evaluate_policy", "random_starts"]
 
@@ -99,9 +99,7 @@ class GreedyPolicy:
             raise ConfigurationError(f"value must be a callable V (e.g. result.values[-1]), got {value!r}")
         self.domain = domain
         self.value = value
-        self.gamma = finite_float(domain.gamma if gamma is None else gamma, "gamma")
-        if not 0 <= self.gamma < 1:
-            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        self.gamma = discount(domain.gamma if gamma is None else gamma)
         self.candidates = positive_int(candidates, "candidates", minimum=2, maximum=MAX_CANDIDATES)
         default_radius = getattr(domain, "policy_radius", None) or getattr(domain, "step", None)
         radius = default_radius if radius is None else radius

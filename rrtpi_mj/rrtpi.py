@@ -19,7 +19,7 @@ from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
 from rrtpi_mj.rewire import check_rewire_factor
 from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, check_batch, construct_rrst
 from rrtpi_mj.state_space import StateSpace
-from rrtpi_mj.validation import finite_float, positive_int
+from rrtpi_mj.validation import discount, finite_float, positive_int
 
 __all__ = ["BEST_LEAF_RULES", "DEFAULT_BEST", "RRTPI", "IterationRecord", "Progress", "Result", "best_leaf"]
 
@@ -356,9 +356,7 @@ class RRTPI:
         seed = positive_int(seed, "seed", minimum=0)
         if fpe_patience is not None:
             fpe_patience = positive_int(fpe_patience, "fpe_patience")
-        gamma = finite_float(domain.gamma if gamma is None else gamma, "gamma")
-        if not 0 <= gamma < 1:
-            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        gamma = discount(domain.gamma if gamma is None else gamma)
         tolerance = finite_float(tolerance, "tolerance")
         if tolerance < 0:
             raise ConfigurationError(f"tolerance must be a finite number >= 0, got {tolerance!r}")

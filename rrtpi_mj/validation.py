@@ -15,6 +15,7 @@ __all__ = [
     "MIN_STEP",
     "bounded_float",
     "check_box",
+    "discount",
     "finite_float",
     "positive_int",
     "vector3",
@@ -61,6 +62,19 @@ def finite_float(value: Any, name: str) -> float:
         raise ConfigurationError(f"{name} must be a number, got {value!r}") from None
     if not math.isfinite(number):
         raise ConfigurationError(f"{name} must be finite, got {value!r}")
+    return number
+
+
+def discount(value: Any, name: str = "gamma") -> float:
+    """``value`` as a discount factor: a finite float in [0, 1).
+
+    Raises:
+        ConfigurationError: "gamma must be a number" / "must be finite" (see ``finite_float``),
+            or "gamma must lie in [0, 1)", naming ``name``.
+    """
+    number = finite_float(value, name)
+    if not 0 <= number < 1:
+        raise ConfigurationError(f"{name} must lie in [0, 1), got {value!r}")
     return number
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ from rrtpi_mj.domains import StateSpace
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import Experience, fitted_policy_evaluation
 from rrtpi_mj.particles import ParticlePdf
-from rrtpi_mj.validation import finite_float, positive_int
+from rrtpi_mj.validation import discount, finite_float, positive_int
 
 
 @pytest.mark.parametrize("value", [0, -1, 2.5, float("nan"), float("inf"), None, "3", True, [3]])
@@ -52,3 +54,25 @@ def test_nan_counts_reach_the_checks():
     ]:
         with pytest.raises(ConfigurationError, match=name):
             fitted_policy_evaluation(d, gamma=0.9, **kwargs)
+
+
+@pytest.mark.parametrize("value", [0, 0.0, 0.5, np.float32(0.25), 0.999999])
+def test_discount_accepts_the_half_open_unit_interval(value):
+    assert discount(value) == float(value) and isinstance(discount(value), float)
+
+
+@pytest.mark.parametrize(
+    "value, match",
+    [
+        (1.0, r"gamma must lie in \[0, 1\), got 1.0"),
+        (-0.1, r"gamma must lie in \[0, 1\)"),
+        (math.nan, "gamma must be finite"),
+        ("x", "gamma must be a number"),
+        (True, "gamma must be a number"),
+    ],
+)
+def test_discount_refuses_the_rest_with_its_name(value, match):
+    with pytest.raises(ConfigurationError, match=match):
+        discount(value)
+    with pytest.raises(ConfigurationError, match="^discount"):
+        discount(value, "discount")

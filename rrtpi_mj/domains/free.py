@@ -11,7 +11,7 @@ from rrtpi_mj.controllers.kinematic import KinematicController
 from rrtpi_mj.domains.base import Domain, Terminal, Transition
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.state_space import StateSpace
-from rrtpi_mj.validation import MIN_STEP, check_box, finite_float
+from rrtpi_mj.validation import MIN_STEP, check_box, discount, finite_float
 
 __all__ = ["FreeSpace"]
 
@@ -50,9 +50,7 @@ class FreeSpace(Domain):
             raise ConfigurationError(f"start must be {self.space.dim} numbers, got {start!r}") from None
         if start_arr.shape != (self.space.dim,) or not np.all((start_arr > lo) & (start_arr < hi)):
             raise ConfigurationError(f"start {start!r} must lie strictly inside {self.space.low}-{self.space.high}")
-        gamma = finite_float(gamma, "gamma")
-        if not 0 <= gamma < 1:
-            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        gamma = discount(gamma)
         step = finite_float(step, "step")
         if step <= 0:
             raise ConfigurationError(f"step must be positive, got {step!r}")

@@ -32,7 +32,7 @@ from rrtpi_mj.domains.terminals import Stop, TerminalDetector
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.mdp import MDP, PAPER, get_mdp
 from rrtpi_mj.regions import Region, find_point, region_from_dict
-from rrtpi_mj.validation import finite_float, positive_int
+from rrtpi_mj.validation import discount, finite_float, positive_int
 
 if TYPE_CHECKING:
     import mujoco
@@ -286,9 +286,7 @@ class Robot(Domain):
         self._set_rewards(*self.mdp.rewards(self.gamma, step, goal, hazard)[1:])
 
     def _set_gamma(self, gamma: float) -> None:
-        self.gamma = finite_float(gamma, "gamma")
-        if not 0 <= self.gamma < 1:
-            raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
+        self.gamma = discount(gamma)
 
     def _check_start(self, start: Any) -> np.ndarray:
         """The start as a (d,) array: finite, inside the state space, not terminal."""
