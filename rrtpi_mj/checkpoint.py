@@ -31,6 +31,7 @@ from rrtpi_mj.manifest import MANIFEST, atomic_write, current_umask, record
 from rrtpi_mj.rewire import RewireStats
 from rrtpi_mj.rrst import RRSTStats, Tree
 from rrtpi_mj.rrtpi import RRTPI, IterationRecord, Result
+from rrtpi_mj.tree_arrays import tree_array_problems
 
 __all__ = [
     "CHECKPOINT",
@@ -178,18 +179,11 @@ def read_checkpoint(run_dir: str | Path) -> SavedIterations:
             raise CheckpointError(f"{path} lacks {exc}; the file is corrupt") from None
         except (ValueError, TypeError, OSError, zipfile.BadZipFile, EOFError, json.JSONDecodeError) as exc:
             raise CheckpointError(f"{path} cannot be read ({exc}); the file is corrupt or truncated") from None
-        n = len(tree.states)
-        shapes_ok = (
-            tree.states.ndim == 2
-            and all(len(a) == n for a in (tree.parents, tree.rewards, tree.terminal, arrays["values"]))
-            and np.issubdtype(tree.parents.dtype, np.integer)
-            and n >= 1
-            and tree.parents[0] == -1
-            and np.all((tree.parents[1:] >= 0) & (tree.parents[1:] < np.arange(1, n)))
-            and (arrivals is None or arrivals.shape == tree.states.shape)
-            and hist.iteration == k
+        per_node = {"values": arrays["values"]}
+        found = tree_array_problems(
+            tree.states, tree.parents, tree.rewards, tree.terminal, arrivals=arrivals, extra=per_node
         )
-        if not shapes_ok:
+        if not found.ok or hist.iteration != k:
             raise CheckpointError(f"{path} holds arrays of inconsistent shapes or indices; the file is corrupt")
         trees.append(tree)
         history.append(hist)

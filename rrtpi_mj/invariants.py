@@ -31,6 +31,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from rrtpi_mj.domains.base import Domain, Terminal
+from rrtpi_mj.tree_arrays import describe_ids as _ids
+from rrtpi_mj.tree_arrays import tree_array_problems
 
 if TYPE_CHECKING:
     from rrtpi_mj.rrst import Tree
@@ -40,8 +42,6 @@ __all__ = ["EdgeLimit", "edge_limit", "result_violations", "tree_violations"]
 
 #: relative slack on every distance comparison (rounding of normalisation and differences)
 _REL = 1e-9
-#: how many offending node ids a message lists
-_SHOW = 5
 #: a PD servo's largest overshoot past its setpoint, as a fraction of the setpoint's distance.
 #: The point mass's servo is monotone (no overshoot); the reacher's gains overshoot a 0.1 rad
 #: step by at most 0.6 % (tests/test_reacher.py); the allowance also covers a motion that
@@ -114,14 +114,6 @@ def _span(domain: Domain) -> np.ndarray:
     return np.asarray(domain.space.high) - np.asarray(domain.space.low)
 
 
-def _ids(mask_or_ids: np.ndarray) -> str:
-    """The first few ids of a boolean mask or an id array, as text."""
-    arr = np.asarray(mask_or_ids)
-    ids = np.flatnonzero(arr) if arr.dtype == bool else arr.reshape(-1)
-    head = ", ".join(str(int(i)) for i in ids[:_SHOW])
-    return f"{len(ids)} node(s) ({head}{', ...' if len(ids) > _SHOW else ''})"
-
-
 def tree_violations(
     tree: Tree,
     domain: Domain,
@@ -153,50 +145,24 @@ def tree_violations(
         terminal_raw = np.asarray(tree.terminal)
     except (TypeError, ValueError, AttributeError) as exc:
         return [f"the tree's arrays cannot be read: {exc}"]
+    arrivals_raw = getattr(tree, "arrivals", None)
+    found = tree_array_problems(
+        states, parents_raw, rewards, terminal_raw, arrivals=arrivals_raw, dim=d, ordered=ordered
+    )
+    if found.shapes:
+        return found.shapes
     n = len(states)
-    if states.ndim != 2 or states.shape[1] != d or n == 0:
-        return [f"states must have shape (N >= 1, {d}), got {states.shape}"]
-    for name, arr in (("parents", parents_raw), ("rewards", rewards), ("terminal", terminal_raw)):
-        if arr.shape != (n,):
-            out.append(f"{name} must have shape ({n},), got {arr.shape}")
-    if out:
-        return out
-    if not np.issubdtype(parents_raw.dtype, np.integer):
-        return [f"parents must be integers, got dtype {parents_raw.dtype}"]
     parents = parents_raw.astype(np.int64)
     terminal = terminal_raw.astype(np.int64)
-    arrivals_raw = getattr(tree, "arrivals", None)
-    arrivals: np.ndarray | None = None
-    if arrivals_raw is not None:
-        arrivals = np.asarray(arrivals_raw, dtype=float)
-        if arrivals.shape != states.shape:
-            out.append(f"arrivals must have the states' shape {states.shape}, got {arrivals.shape}")
-            arrivals = None
-
-    # -- the parent structure ------------------------------------------------------------
-    structure_ok = True
-    if parents[0] != -1:
-        out.append(f"the root (node 0) must have parent -1, got {parents[0]}")
-        structure_ok = False
+    arrivals = None if arrivals_raw is None else np.asarray(arrivals_raw, dtype=float)
+    if found.arrivals:
+        out.extend(found.arrivals)
+        arrivals = None
+    # -- the parent structure (a broken link skips the checks that walk the links) ----------
+    out.extend(found.links)
+    out.extend(found.order)
+    structure_ok = not found.links
     child = np.arange(1, n)
-    bad_index = (parents[1:] < 0) | (parents[1:] >= n)
-    if bad_index.any():
-        out.append(f"parents must be node ids in [0, {n}) (only the root has -1): {_ids(child[bad_index])}")
-        structure_ok = False
-    if structure_ok:
-        self_loop = parents[1:] == child
-        if self_loop.any():
-            out.append(f"nodes are their own parent: {_ids(child[self_loop])}")
-            structure_ok = False
-    if structure_ok:
-        unreachable = _not_reaching_root(parents)
-        if len(unreachable):
-            out.append(f"parent links form a cycle (never reach the root): {_ids(unreachable)}")
-            structure_ok = False
-    if structure_ok and ordered:
-        late = parents[1:] >= child
-        if late.any():
-            out.append(f"parents must precede their children (parents[i] < i): {_ids(child[late])}")
 
     # -- node states -----------------------------------------------------------------------
     finite = np.all(np.isfinite(states), axis=1)
@@ -262,26 +228,6 @@ def tree_violations(
         out.extend(_edge_violations(states[parents[1:]], ends[1:], child, domain))
     out.extend(_experience_violations(tree, states, ends, parents, rewards, terminal))
     return out
-
-
-def _not_reaching_root(parents: np.ndarray) -> np.ndarray:
-    """Ids of the nodes whose parent links never reach the root (valid indices assumed)."""
-    n = len(parents)
-    status = np.zeros(n, dtype=np.int8)  # 0 unknown, 1 reaches the root, 2 does not
-    status[0] = 1
-    for start in range(n):
-        if status[start]:
-            continue
-        chain = []
-        node = start
-        on_chain: set[int] = set()
-        while status[node] == 0 and node not in on_chain:
-            chain.append(node)
-            on_chain.add(node)
-            node = int(parents[node])
-        verdict = status[node] if status[node] else 2  # a node met twice: a cycle
-        status[chain] = verdict
-    return np.flatnonzero(status == 2)
 
 
 def _close_pairs(states: np.ndarray, domain: Domain) -> np.ndarray:

@@ -23,6 +23,7 @@ from rrtpi_mj.errors import OutputDirectoryError, RunDirectoryError
 from rrtpi_mj.manifest import MANIFEST, is_run_directory, read_manifest, record, remove_entry, unrecorded
 from rrtpi_mj.plan import Plan
 from rrtpi_mj.rrtpi import BEST_LEAF_RULES, Result
+from rrtpi_mj.tree_arrays import tree_array_problems
 
 __all__ = ["RUN_OUTPUTS", "SavedRun", "check_output_dir", "load_run", "run_summary", "write_run"]
 
@@ -391,18 +392,13 @@ def load_run(run_dir: str | Path) -> SavedRun:
         raise RunDirectoryError(f"{tree_file} cannot be read ({exc}); the file is corrupt or truncated") from None
     n = len(arrays["states"])
     nodes = arrays["best_path_nodes"]
-    ok = (
-        arrays["states"].ndim == 2
-        and arrays["states"].shape[1] == domain.space.dim
-        and all(len(arrays[k]) == n for k in ("parents", "rewards", "terminal", "values"))
-        and nodes.ndim == 1
-        and len(nodes) >= 1
-        and np.issubdtype(nodes.dtype, np.integer)
-        and np.all((nodes >= 0) & (nodes < n))
-        and np.issubdtype(arrays["parents"].dtype, np.integer)
-        and np.all((arrays["parents"][1:] >= 0) & (arrays["parents"][1:] < n))
+    # links that can be walked; the order ConstructRRST also promises is not needed to read a run
+    found = tree_array_problems(
+        arrays["states"], arrays["parents"], arrays["rewards"], arrays["terminal"],
+        dim=domain.space.dim, extra={"values": arrays["values"]}, ordered=False,
     )
-    if not ok:
+    nodes_ok = nodes.ndim == 1 and len(nodes) >= 1 and np.issubdtype(nodes.dtype, np.integer)
+    if not found.ok or not (nodes_ok and np.all((nodes >= 0) & (nodes < n))):
         raise RunDirectoryError(f"{tree_file} holds arrays of inconsistent shapes or indices; the file is corrupt")
     return SavedRun(directory=directory, metrics=metrics, domain=domain, **arrays, **_read_plan(directory, domain))
 
