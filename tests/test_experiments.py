@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import rrtpi_mj
 from rrtpi_mj import cli
 from rrtpi_mj.domains import PuddleWorld
 from rrtpi_mj.errors import ConfigurationError
@@ -92,6 +95,51 @@ def test_sweep_appends_each_run_and_resumes(tmp_path, monkeypatch):
     calls.clear()
     run_sweep(jobs, results, workers=1, progress=False)
     assert calls == []
+
+
+def test_the_cache_key_follows_every_source_byte(tmp_path):
+    package = Path(rrtpi_mj.__file__).resolve().parent
+    copy = tmp_path / "copy" / "rrtpi_mj"
+    shutil.copytree(package, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    digest = sweep_module.source_digest(copy)
+    assert len(digest) == 64 and digest == sweep_module.source_digest(package), "the same sources, anywhere"
+    (copy / "notes.txt").write_text("not code")
+    (copy / "__pycache__").mkdir(exist_ok=True)
+    (copy / "__pycache__" / "x.pyc").write_bytes(b"\0")
+    assert sweep_module.source_digest(copy) == digest, "only .py files count"
+    victim = copy / "policy.py"
+    source = victim.read_bytes()
+    victim.write_bytes(source[:-1] + bytes([source[-1] ^ 1]))  # one bit of one byte
+    changed = sweep_module.source_digest(copy)
+    assert changed != digest
+    victim.write_bytes(source)
+    assert sweep_module.source_digest(copy) == digest
+    victim.rename(copy / "policy2.py")
+    assert sweep_module.source_digest(copy) not in (digest, changed), "a file's name counts too"
+    # the models count as well; and the installed package's digest is computed once
+    models = tmp_path / "models"
+    models.mkdir()
+    (models / "arm.xml").write_text("<mujoco/>")
+    with_models = sweep_module.source_digest(package, models)
+    (models / "arm.xml").write_text("<mujoco />")
+    assert sweep_module.source_digest(package, models) != with_models != digest
+    assert sweep_module.source_digest() is sweep_module.source_digest()
+
+
+def test_a_sweep_reruns_what_other_code_made(tmp_path, monkeypatch):
+    results = tmp_path / "results.jsonl"
+    jobs = [Job("random-walk", **TINY, seed=0)]
+    calls = []
+    monkeypatch.setattr(sweep_module, "run_job_safely", lambda job: (calls.append(job.seed), run_job(job))[1])
+    (first,) = run_sweep(jobs, results, workers=1, progress=False)
+    assert first["code"] == sweep_module.source_digest() and calls == [0]
+    run_sweep(jobs, results, workers=1, progress=False)
+    assert calls == [0], "the same code: reused"
+    monkeypatch.setattr(sweep_module, "source_digest", lambda: "edited")
+    (again,) = run_sweep(jobs, results, workers=1, progress=False)
+    assert calls == [0, 0] and again["code"] == "edited", "an edit of the code runs it again"
+    assert read_results(results, code="edited")[again["key"]] == again
+    assert len(read_results(results)) == 1 and len(read_results(results, code=first["code"])) == 1
 
 
 def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):

@@ -2,13 +2,17 @@
 
 Every finished run is appended to a JSON-lines results file at once (flushed and synced),
 so an interrupted sweep loses only the runs in flight; running it again skips the runs
-already in the file. A line cut short by a kill is ignored on reading. A run that fails
-with the package's own error (an RRST that stalls) is recorded with its ``error`` and counts
-as done: it is deterministic, so running it again would fail again.
+already in the file that the same code made (the same version and ``source_digest``: any
+edit of the package's sources or models runs them again). A line cut short by a kill is
+ignored on reading. A run that fails with the package's own error (an RRST that stalls) is
+recorded with its ``error`` and counts as done: it is deterministic, so running it again
+would fail again.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 import os
 from collections.abc import Iterator, Sequence
@@ -20,7 +24,7 @@ from typing import Any
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.experiments.methods import Job, run_job_safely
 
-__all__ = ["BACKENDS", "read_results", "run_sweep"]
+__all__ = ["BACKENDS", "read_results", "run_sweep", "source_digest"]
 
 BACKENDS = ("local", "ray")
 
@@ -31,11 +35,51 @@ def _version() -> str:
     return __version__
 
 
-def read_results(results_file: str | Path, *, version: str | None = None) -> dict[str, dict[str, Any]]:
+def source_digest(package_dir: str | Path | None = None, models: str | Path | None = None) -> str:
+    """A sha256 over the code that produces a record: every ``.py`` file of the package and every
+    file of its MJCF models, each as its relative path and its bytes, sorted by path.
+
+    Args:
+        package_dir: the package's directory (default: the installed ``rrtpi_mj``).
+        models: the models' directory (default: ``rrtpi_mj.assets.models_dir()``); with a
+            ``package_dir`` given and no ``models``, none.
+
+    Returns:
+        The hex digest; the defaults' is computed once per process.
+    """
+    if package_dir is None and models is None:
+        return _installed_digest()
+    digest = hashlib.sha256()
+    parts: list[tuple[str, Path]] = []
+    if package_dir is not None:
+        root = Path(package_dir)
+        parts += [(f"package/{f.relative_to(root).as_posix()}", f) for f in root.rglob("*.py") if f.is_file()]
+    if models is not None:
+        root = Path(models)
+        parts += [(f"models/{f.relative_to(root).as_posix()}", f) for f in root.rglob("*") if f.is_file()]
+    for name, file in sorted(parts):
+        data = file.read_bytes()
+        digest.update(f"{name}\0{len(data)}\0".encode())
+        digest.update(data)
+    return digest.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _installed_digest() -> str:
+    import rrtpi_mj
+    from rrtpi_mj.assets import models_dir
+
+    return source_digest(Path(rrtpi_mj.__file__).resolve().parent, models_dir())
+
+
+def read_results(
+    results_file: str | Path, *, version: str | None = None, code: str | None = None
+) -> dict[str, dict[str, Any]]:
     """The records in a results file by job key (later lines win; broken lines are skipped).
 
     Args:
         version: keep only records made by this rrtpi_mj version (default: any).
+        code: keep only records made by code with this ``source_digest`` (default: any).
     """
     path = Path(results_file)
     records: dict[str, dict[str, Any]] = {}
@@ -48,7 +92,9 @@ def read_results(results_file: str | Path, *, version: str | None = None) -> dic
             except json.JSONDecodeError:
                 continue  # a line cut short by a kill
             if isinstance(record, dict) and "key" in record:
-                if version is None or record.get("version") == version:
+                if (version is None or record.get("version") == version) and (
+                    code is None or record.get("code") == code
+                ):
                     records[record["key"]] = record
     return records
 
@@ -145,8 +191,8 @@ def run_sweep(
         raise ConfigurationError("address is for the ray backend: pass backend='ray'")
     path = Path(results_file)
     path.parent.mkdir(parents=True, exist_ok=True)
-    version = _version()
-    done = read_results(path, version=version)  # a run by another version is run again
+    version, code = _version(), source_digest()
+    done = read_results(path, version=version, code=code)  # a run by other code is run again
     unique: dict[str, Job] = {}
     for job in jobs:
         unique.setdefault(job.key(), job)
@@ -159,7 +205,7 @@ def run_sweep(
                     fh.write("\n")  # after a line cut short: start a fresh one
                 runs = _local(todo, workers or _cores()) if backend == "local" else _ray(todo, workers, address)
                 for record in runs:
-                    record["version"] = version
+                    record["version"], record["code"] = version, code
                     fh.write(json.dumps(record) + "\n")
                     fh.flush()
                     os.fsync(fh.fileno())
