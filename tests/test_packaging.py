@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import shutil
 import subprocess
 import sys
@@ -47,6 +48,7 @@ def test_algorithm_modules_never_load_mujoco():
     code = (
         "import sys\n"
         "import rrtpi_mj.nearest, rrtpi_mj.particles, rrtpi_mj.fpe, rrtpi_mj.rrst, rrtpi_mj.rrtpi\n"
+        "import rrtpi_mj.state_space, rrtpi_mj.tree_arrays, rrtpi_mj.optimum\n"
         "from rrtpi_mj import RRTPI\n"
         "bad = [m for m in ('mujoco', 'matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli', 'rrtpi_mj.domains.puddle')"
         " if m in sys.modules]\n"
@@ -55,3 +57,50 @@ def test_algorithm_modules_never_load_mujoco():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
+
+
+def _imports() -> dict[str, set[str]]:
+    """Module -> the package modules it imports anywhere (at the top, in a function, or lazily)."""
+    package = ROOT / "rrtpi_mj"
+    modules = {}
+    for file in package.rglob("*.py"):
+        parts = file.relative_to(ROOT).with_suffix("").parts
+        modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = file
+    graph: dict[str, set[str]] = {name: set() for name in modules}
+    for name, file in modules.items():
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("rrtpi_mj"):
+                graph[name] |= {f"{node.module}.{a.name}" for a in node.names} & modules.keys()
+                graph[name] |= {node.module} & modules.keys()
+            elif isinstance(node, ast.Import):
+                graph[name] |= {a.name for a in node.names} & modules.keys()
+    return graph
+
+
+@pytest.mark.skipif(not (ROOT / "pyproject.toml").is_file(), reason="needs the source tree")
+def test_no_module_imports_itself_through_others():
+    """No import cycle in the package, not even a lazy one inside a function."""
+    graph = _imports()
+    cycles = []
+    for start in graph:
+        seen, todo = set(), list(graph[start])
+        while todo:
+            name = todo.pop()
+            if name == start:
+                cycles.append(start)
+                break
+            if name not in seen:
+                seen.add(name)
+                todo.extend(graph[name])
+    assert cycles == []
+
+
+@pytest.mark.skipif(not (ROOT / "pyproject.toml").is_file(), reason="needs the source tree")
+def test_controllers_sit_below_the_domains():
+    """The local controllers take a StateSpace (rrtpi_mj.state_space), never a domain module."""
+    graph = _imports()
+    controllers = [name for name in graph if name.startswith("rrtpi_mj.controllers")]
+    assert len(controllers) >= 4
+    upward = {name: sorted(m for m in graph[name] if m.startswith("rrtpi_mj.domains")) for name in controllers}
+    assert all(not found for found in upward.values()), upward
+    assert "rrtpi_mj.state_space" in graph["rrtpi_mj.controllers.base"]
