@@ -305,9 +305,8 @@ def fitted_policy_evaluation(
     plateau), or ``max_iterations`` regressions were fitted.
 
     Why the plateau rule: with a regressor that re-chooses its partition on every fit (a
-    regression tree), the iteration is not a contraction. On the paper preset the change
-    falls geometrically for about 50 iterations and then chatters at a floor (sup change
-    about 4, mean about 0.1) for as long as it runs; fitting further only refits that noise.
+    regression tree), the iteration is not a contraction: the change may stop falling and
+    chatter at a floor for as long as it runs, and fitting further only refits that noise.
     With an averager whose partition is fixed, the change falls below any tolerance.
     ``tolerance=0, patience=None, max_iterations=500`` is the paper code's fixed count.
 

@@ -79,7 +79,7 @@ class ParticlePdf:
     particles themselves (``kind="paper"``): g then has at most M distinct points, about
     0.63 M after resampling a uniform set. ConstructRRST drops a sample that a node already
     sits on, and in a dense tree every particle is soon reached, so the tree stalls
-    (``RRSTStalledError``): the reacher at the paper's N = 15000 with M = 20000 always does.
+    (``RRSTStalledError``).
     A fresh resample when the particles are used up would still give targets only on the M
     uniform points, so this module smooths instead, as the regularised particle filter does
     (Musso, Oudjane and Le Gland 2001): each sample is a resampled particle plus a Gaussian
