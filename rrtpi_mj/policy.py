@@ -20,12 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.domains.base import Domain, Terminal
+from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction
 from rrtpi_mj.validation import finite_float, positive_int
 
-__all__ = ["GreedyPolicy", "PolicyEvaluation", "Rollout", "evaluate_policy", "random_starts"]
+__all__ = ["GreedyPolicy", "PolicyEvaluation", "Rollout", "default_max_steps", "evaluate_policy", "random_starts"]
 
 #: the most candidate extensions one policy step may try (each is a simulated extension)
 MAX_CANDIDATES = 4096
@@ -78,6 +78,15 @@ class GreedyPolicy:
         mask_terminal: V(s') = 0 at terminal s' (as in FPE's default).
         nodes: (n, d) states to steer toward (e.g. the tree's nodes), or None.
         node_candidates: how many of the nodes nearest the state become candidate targets.
+        rng: the randomness of ``policy(observation)`` (candidate directions in d > 2, tie-breaks,
+            any transition noise of the lookahead): a seed or a numpy Generator (default seed 0).
+            ``rollout`` and ``rollouts`` take their own.
+
+    Calling the policy on an observation (a planning state) returns its action: the target the
+    chosen extension steers to, which is the action of ``rrtpi_mj.envs``' environments, so
+    ``action = policy(observation)`` runs it in a Gymnasium or dm_env episode. With a
+    deterministic controller, that episode visits exactly the states of ``rollout(start,
+    np.random.default_rng(seed))`` when the policy was built with ``rng=seed``.
     """
 
     def __init__(
@@ -92,6 +101,7 @@ class GreedyPolicy:
         mask_terminal: bool = True,
         nodes: np.ndarray | None = None,
         node_candidates: int = 8,
+        rng: np.random.Generator | int | None = None,
     ) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
@@ -110,10 +120,8 @@ class GreedyPolicy:
             raise ConfigurationError(f"radius must be a positive number, got {radius!r}")
         self.radius = number
         space = domain.space
-        span = np.where(space.wrap, space.period / 2, np.asarray(space.high) - np.asarray(space.low))
-        steps = 4 * float(np.linalg.norm(span)) / self.radius
-        default_cap = int(math.ceil(steps)) if math.isfinite(steps) and steps < 1e9 else 10**9
-        self.max_steps = positive_int(default_cap if max_steps is None else max_steps, "max_steps")
+        cap = default_max_steps(space, self.radius) if max_steps is None else max_steps
+        self.max_steps = positive_int(cap, "max_steps")
         if not isinstance(mask_terminal, bool | np.bool_):
             raise ConfigurationError(f"mask_terminal must be True or False, got {mask_terminal!r}")
         self.mask_terminal = bool(mask_terminal)
@@ -127,6 +135,20 @@ class GreedyPolicy:
         self._high = np.where(space.wrap, np.inf, space.high)
         self.node_candidates = positive_int(node_candidates, "node_candidates", minimum=0, maximum=MAX_CANDIDATES)
         self.nodes = None if nodes is None else _check_nodes(nodes, d)
+        self.rng = _generator(rng)
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        """The action at ``observation``: the (d,) target of the greedy extension from that state.
+
+        Where no candidate can move (the policy is stuck), the target is the state itself, an
+        extension that does not move. Uses and advances ``self.rng``.
+
+        Raises:
+            ConfigurationError: the observation is not d finite numbers.
+        """
+        state = self._check_start(observation)
+        _, _, _, targets, moved = self._step_many(state[None], self.rng)
+        return targets[0].copy() if moved[0] else state.copy()
 
     def nearest_nodes(self, state: np.ndarray) -> np.ndarray:
         """(m, d) up to ``node_candidates`` given nodes nearest ``state`` that lie farther than
@@ -149,7 +171,9 @@ class GreedyPolicy:
         else:
             directions = rng.normal(size=(self.candidates, self.domain.space.dim))
             directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-        around = np.clip(state + self.radius * directions, self._low, self._high)
+        # Wrapped coordinates are normalised, so that every target lies in the state space's box
+        # (the environments' action space); the controllers steer to them the short way round.
+        around = self.domain.space.normalize(np.clip(state + self.radius * directions, self._low, self._high))
         return np.concatenate([around, self.nearest_nodes(state)])
 
     def step(self, state: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float, int] | None:
@@ -240,6 +264,23 @@ class GreedyPolicy:
             targets = np.asarray(chosen[row]).reshape(len(chosen[row]), space.dim)
             out.append(Rollout(path, rr, int(codes[row]), stopped[row], space.path_length(path), discounted, targets))
         return out
+
+
+def default_max_steps(space: StateSpace, radius: float) -> int:
+    """The default cap on a rollout's transitions: 4 times the state space's diagonal (half a
+    period on wrapped coordinates) over the candidate radius, rounded up."""
+    span = np.where(space.wrap, space.period / 2, np.asarray(space.high) - np.asarray(space.low))
+    steps = 4 * float(np.linalg.norm(span)) / float(radius)
+    return int(math.ceil(steps)) if math.isfinite(steps) and steps < 1e9 else 10**9
+
+
+def _generator(rng: Any) -> np.random.Generator:
+    """A numpy Generator from a Generator, a non-negative int seed or None (seed 0)."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None:
+        return np.random.default_rng(0)
+    return np.random.default_rng(positive_int(rng, "rng (a seed)", minimum=0))
 
 
 def _check_nodes(nodes: Any, dim: int) -> np.ndarray:

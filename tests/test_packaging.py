@@ -47,10 +47,26 @@ def test_algorithm_modules_never_load_mujoco():
     code = (
         "import sys\n"
         "import rrtpi_mj.nearest, rrtpi_mj.particles, rrtpi_mj.fpe, rrtpi_mj.rrst, rrtpi_mj.rrtpi\n"
+        "import rrtpi_mj.plan, rrtpi_mj.policy, rrtpi_mj.mdp, rrtpi_mj.envelope\n"
         "from rrtpi_mj import RRTPI\n"
-        "bad = [m for m in ('mujoco', 'matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli', 'rrtpi_mj.domains.puddle')"
+        "bad = [m for m in ('mujoco', 'matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli', 'rrtpi_mj.domains.puddle',"
+        " 'rrtpi_mj.envs', 'gymnasium', 'dm_env')"
         " if m in sys.modules]\n"
         "print(bad)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
+def test_environments_render_only_when_asked():
+    """``import rrtpi_mj.envs`` (and stepping) loads neither the viz layer nor matplotlib."""
+    code = (
+        "import sys, numpy as np, gymnasium as gym\n"
+        "import rrtpi_mj.envs\n"
+        "env = gym.make('rrtpi_mj/Puddle-paper-v0', controller='kinematic')\n"
+        "env.reset(seed=0); env.step(np.array([20.0, 20.0]))\n"
+        "print([m for m in ('matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli') if m in sys.modules])\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr

@@ -154,6 +154,8 @@ class Domain(abc.ABC):
     start: np.ndarray
     gamma: float
     min_move: float = 0.0
+    #: the reward of a transition that ends in no terminal state
+    step_reward: float = -1.0
     #: names of the planning coordinates, for files and plots
     state_names: tuple[str, ...] = ()
     #: the fraction of tree samples RRTPI draws from ``goal_states()`` by default (goal

@@ -11,7 +11,6 @@ Frames go to an H.264 MP4 through imageio's ffmpeg plugin (imageio-ffmpeg ships 
 from __future__ import annotations
 
 import os
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -20,7 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from rrtpi_mj.errors import ConfigurationError, RenderingError
+from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.viz.scene import Lines, SceneRenderer, make_renderer
 
 __all__ = ["Replay", "VideoStats", "make_renderer", "parse_size", "render_video", "replay_motions", "replay_path"]
 
@@ -156,51 +156,6 @@ def replay_motions(domain: Any, motions: Sequence[np.ndarray], substep_seconds: 
     return Replay(path, times, terminal, len(pieces), np.asarray(ends, dtype=int))
 
 
-def _select_gl_backend() -> None:
-    """On a Linux machine with no display, make sure MuJoCo renders through EGL.
-
-    ``import rrtpi_mj`` sets MUJOCO_GL=egl when there is no DISPLAY; but if MuJoCo was
-    imported first (with MUJOCO_GL unset), it chose GLFW, which cannot open a window here
-    (and a failed GLFW context cannot be recovered from). Switch its context class to EGL
-    before any try.
-    """
-    requested = os.environ.get("MUJOCO_GL", "").lower()
-    if not sys.platform.startswith("linux") or os.environ.get("DISPLAY") or requested not in ("", "egl"):
-        return  # a display, or the user chose a backend: MuJoCo's own choice stands
-    from mujoco.rendering.classic import gl_context
-
-    current = getattr(gl_context, "GLContext", None)
-    if current is not None and current.__module__.startswith("mujoco.glfw"):
-        try:
-            from mujoco import egl
-        except ImportError as exc:
-            raise RenderingError(_gl_help(f"cannot load EGL: {exc}")) from exc
-        gl_context.GLContext = egl.GLContext
-
-
-def _gl_help(cause: str) -> str:
-    backend = os.environ.get("MUJOCO_GL", "(unset)")
-    return (
-        f"MuJoCo could not create an OpenGL context (MUJOCO_GL={backend}): {cause}. Headless machines need "
-        "EGL: set MUJOCO_GL=egl and install the system package libegl1 (Debian/Ubuntu; with Mesa's "
-        "libegl-mesa0 and libgl1-mesa-dri for software rendering), or MUJOCO_GL=osmesa with libosmesa6; "
-        "with a display, MUJOCO_GL=glfw"
-    )
-
-
-def make_renderer(model: Any, width: int, height: int, max_geom: int) -> Any:
-    """A ``mujoco.Renderer`` of the given size, or a RenderingError that says what to install."""
-    import mujoco
-
-    _select_gl_backend()
-    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
-    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
-    try:
-        return mujoco.Renderer(model, height, width, max_geom=max_geom)
-    except Exception as exc:  # mujoco raises FatalError, ImportError or RuntimeError here
-        raise RenderingError(_gl_help(f"{type(exc).__name__}: {exc}")) from exc
-
-
 def _edge_colours(values: np.ndarray) -> np.ndarray:
     from matplotlib import colormaps
 
@@ -209,32 +164,6 @@ def _edge_colours(values: np.ndarray) -> np.ndarray:
     lo, hi = np.nanpercentile(values, [2, 98])
     scaled = np.clip((values - lo) / (hi - lo), 0, 1) if hi > lo else np.zeros_like(values)
     return colormaps["viridis"](scaled).astype(np.float32)
-
-
-class _Lines:
-    """Line segments added to a mjvScene after every ``update_scene``."""
-
-    def __init__(self, starts: np.ndarray, ends: np.ndarray, rgba: np.ndarray, width: float) -> None:
-        self.starts = np.ascontiguousarray(starts, dtype=float)
-        self.ends = np.ascontiguousarray(ends, dtype=float)
-        self.rgba = np.ascontiguousarray(rgba, dtype=np.float32)
-        self.width = float(width)
-
-    def __len__(self) -> int:
-        return len(self.starts)
-
-    def add_to(self, scene: Any, count: int | None = None) -> None:
-        """Add the first ``count`` segments (all by default), as many as the scene can hold."""
-        import mujoco
-
-        line = mujoco.mjtGeom.mjGEOM_LINE
-        zero, eye = np.zeros(3), np.eye(3).ravel()
-        n = min(len(self) if count is None else count, scene.maxgeom - scene.ngeom)
-        for i in range(n):
-            geom = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(geom, line, zero, zero, eye, self.rgba[i])
-            mujoco.mjv_connector(geom, line, self.width, self.starts[i], self.ends[i])
-            scene.ngeom += 1
 
 
 def render_video(
@@ -283,7 +212,6 @@ def render_video(
         ConfigurationError: bad fps, size or speed.
     """
     import imageio.v2 as imageio
-    import mujoco
     from tqdm.auto import tqdm
 
     if not isinstance(fps, int | np.integer) or not 1 <= fps <= 240:
@@ -320,20 +248,18 @@ def render_video(
             if node_values is not None
             else np.tile(np.array([0.3, 0.45, 0.7, 1.0], dtype=np.float32), (len(child), 1))
         )
-        lines.append(_Lines(a, b, colours, 1.5))
+        lines.append(Lines(a, b, colours, 1.5))
     if motions is not None and len(path) > 1:  # the tree path beside the replayed plan
         ref3 = domain.scene_points(np.asarray(path, dtype=float)) + 0.5 * lift
-        lines.append(_Lines(ref3[:-1], ref3[1:], np.tile(TREE_PATH_RGBA, (len(ref3) - 1, 1)), 2.5))
+        lines.append(Lines(ref3[:-1], ref3[1:], np.tile(TREE_PATH_RGBA, (len(ref3) - 1, 1)), 2.5))
     # The path drawn so far: the fingertip's, the site's (or the mass's) trace through the frames.
     trace3 = domain.scene_points(frames) + lift
-    trail = _Lines(trace3[:-1], trace3[1:], np.tile(PATH_RGBA, (len(trace3) - 1, 1)), 4.0)
+    trail = Lines(trace3[:-1], trace3[1:], np.tile(PATH_RGBA, (len(trace3) - 1, 1)), 4.0)
     trail_counts = np.arange(len(frames))
     keep = set(np.linspace(0, len(frames) - 1, max(1, strip_frames)).round().astype(int).tolist()) if strip else set()
     kept: list[np.ndarray] = []
 
-    model = domain.model
-    data = mujoco.MjData(model)
-    renderer = make_renderer(model, width, height, max_geom=model.ngeom + sum(len(x) for x in lines) + len(trail) + 500)
+    renderer = SceneRenderer(domain, (width, height), max_lines=sum(len(x) for x in lines) + len(trail))
     out_file.parent.mkdir(parents=True, exist_ok=True)
     partial = out_file.with_name(f".{out_file.stem}.partial.mp4")
     started = time.perf_counter()
@@ -350,15 +276,8 @@ def render_video(
         try:
             bar = tqdm(frames, unit="frame", disable=None if progress else True, desc="rendering")
             for index, (state, trail_count) in enumerate(zip(bar, trail_counts, strict=True)):
-                data.qpos[:] = domain.qpos(state[None])[0]
-                mujoco.mj_forward(model, data)
-                renderer.update_scene(data, camera=domain.camera or -1)
-                scene = renderer.scene
-                scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2.5x faster in software GL
-                for group in lines:
-                    group.add_to(scene)
-                trail.add_to(scene, int(trail_count))
-                pixels = renderer.render()
+                overlays = [(group, None) for group in lines] + [(trail, int(trail_count))]
+                pixels = renderer.frame(state, overlays)
                 writer.append_data(pixels)
                 if index in keep:
                     kept.append(pixels.copy())
