@@ -102,7 +102,7 @@ class MDP:
         "tree": the paper code's regression tree (``min_samples_split=30``). "envelope": an
         ``EnvelopeRegressor`` over the domain's space (wrapped coordinates on circles), whose
         penalty is one step's reward per step length: |step_reward| / the policy's radius
-        (the domain's ``policy_radius``, else its ``step``, else 1).
+        (the domain's ``policy_radius``, else 1).
         """
         if self.regressor == "tree":
             from rrtpi_mj.fpe import default_regressor
@@ -111,8 +111,8 @@ class MDP:
         from rrtpi_mj.envelope import EnvelopeRegressor
 
         space = domain.space
-        radius = getattr(domain, "policy_radius", None) or getattr(domain, "step", None) or 1.0
-        step_reward = getattr(domain, "step_reward", self.step_reward)
+        radius = domain.policy_radius or 1.0
+        step_reward = domain.step_reward
         period = [float(p) for p in space.period] if any(space.wrap) else None
         return EnvelopeRegressor(n_neighbors=self.neighbors, penalty=abs(step_reward) / float(radius), period=period)
 

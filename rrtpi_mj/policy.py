@@ -72,7 +72,7 @@ class GreedyPolicy:
         gamma: the discount (default the domain's).
         candidates: K, the extensions tried per step (2 to MAX_CANDIDATES).
         radius: distance of the candidate targets from the state (default the domain's
-            ``policy_radius``, or its ``step``).
+            ``policy_radius``).
         max_steps: the cap on transitions per rollout (default: 4 times the state space's
             diagonal over the radius).
         mask_terminal: V(s') = 0 at terminal s' (as in FPE's default).
@@ -113,8 +113,7 @@ class GreedyPolicy:
         if not 0 <= self.gamma < 1:
             raise ConfigurationError(f"gamma must lie in [0, 1), got {gamma!r}")
         self.candidates = positive_int(candidates, "candidates", minimum=2, maximum=MAX_CANDIDATES)
-        default_radius = getattr(domain, "policy_radius", None) or getattr(domain, "step", None)
-        radius = default_radius if radius is None else radius
+        radius = domain.policy_radius if radius is None else radius
         number = None if radius is None else finite_float(radius, "radius")
         if number is None or number <= 0:
             raise ConfigurationError(f"radius must be a positive number, got {radius!r}")

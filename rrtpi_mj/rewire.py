@@ -108,9 +108,9 @@ class Rewirer:
         self.index = index
         self.factor = float(factor)
         self.tolerance = float(tolerance)
-        # The longest move of one extension in state units: a robot's policy_radius (the mink
-        # reacher's step is metres of fingertip, its joint-space reach the pd step), else its step.
-        self.cap = float(getattr(domain, "policy_radius", getattr(domain, "step", math.inf)))
+        # The longest move of one extension in state units: the domain's policy_radius (the mink
+        # reacher's step is metres of fingertip, its joint-space reach the pd step), else none.
+        self.cap = float(domain.policy_radius or math.inf)
         n_total = len(states)
         self.costs = np.zeros(n_total)
         self.arrivals = states  # replaced by a copy on the first connection that does not end exactly

@@ -44,7 +44,7 @@ def test_check_env_passes(env_id):
 
 
 def test_step_is_the_kinematic_step_with_the_papers_rewards():
-    env = gym.make("rrtpi_mj/Puddle-paper-v0", controller="kinematic", horizon=50)
+    env = gym.make("rrtpi_mj/Puddle-paper-v0", controller="kinematic", max_steps=50)
     obs, info = env.reset(seed=3)
     np.testing.assert_array_equal(obs, [10.0, 10.0])
     assert env.observation_space.contains(obs) and info["terminal"] == "NONE"
@@ -69,8 +69,8 @@ def test_puddle_and_goal_terminate_with_their_rewards():
     assert (reward, terminated, info["terminal"]) == (100.0, True, "GOAL")
 
 
-def test_truncation_at_the_horizon():
-    env = gym.make("rrtpi_mj/Puddle-paper-v0", controller="kinematic", horizon=3)
+def test_truncation_at_max_steps():
+    env = gym.make("rrtpi_mj/Puddle-paper-v0", controller="kinematic", max_steps=3)
     env.reset(seed=0)
     flags = [env.step(np.array([10.0, 30.0]))[2:4] for _ in range(3)]
     assert flags == [(False, False), (False, False), (False, True)]
@@ -179,10 +179,10 @@ def test_a_policy_episode_in_dm_env_is_its_rollout(reacher_result):
 
 
 class PuddleDmEnvTest(test_utils.EnvironmentTestMixin, unittest.TestCase):
-    """dm_env's own conformance tests, with episodes that end (a horizon of 10 in 25 actions)."""
+    """dm_env's own conformance tests, with episodes that end (max_steps 10 in 25 actions)."""
 
     def make_object_under_test(self):
-        return make_dm_env("rrtpi_mj/Puddle-paper-v0", controller="kinematic", horizon=10, seed=0)
+        return make_dm_env("rrtpi_mj/Puddle-paper-v0", controller="kinematic", max_steps=10, seed=0)
 
     def make_action_sequence(self):
         for _ in range(25):
@@ -198,4 +198,4 @@ class PuddleDmEnvTest(test_utils.EnvironmentTestMixin, unittest.TestCase):
 
 class ReacherDmEnvTest(test_utils.EnvironmentTestMixin, unittest.TestCase):
     def make_object_under_test(self):
-        return make_dm_env("rrtpi_mj/Reacher-hard-v0", controller="pd", horizon=8, seed=0)
+        return make_dm_env("rrtpi_mj/Reacher-hard-v0", controller="pd", max_steps=8, seed=0)

@@ -164,8 +164,9 @@ class Domain(abc.ABC):
 
     @property
     def policy_radius(self) -> float | None:
-        """How far from a state the closed-loop policy's candidate targets lie (state units);
-        None: the policy's own default."""
+        """The length of one extension in state units: how far the closed-loop policy's candidate
+        targets lie, the RRST* connection cap and the control MDP's step scale. None: the domain
+        has none, and the policy and environments need an explicit radius and max_steps."""
         return None
 
     def goal_states(self) -> np.ndarray | None:

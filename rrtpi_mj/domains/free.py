@@ -72,6 +72,11 @@ class FreeSpace(Domain):
         valid = self.space.distance(states, ends) >= self.min_move
         return Transition(ends, np.full(n, -1.0), np.zeros(n, dtype=np.int8), valid)
 
+    @property
+    def policy_radius(self) -> float:
+        """One step: how far the closed-loop policy's candidate targets lie."""
+        return self.step
+
     def __repr__(self) -> str:
         start = ", ".join(f"{x:.4g}" for x in self.start)
         return f"FreeSpace(start=({start}), bounds={self.space.low}-{self.space.high}, step={self.step:.4g})"

@@ -10,7 +10,7 @@ Example::
         timestep = env.step(policy(timestep.observation))
 
 The transitions are those of the Gymnasium environments. Following dm_env, a terminal state ends
-the episode with discount 0 and truncation at the horizon with discount 1, and ``step`` on a
+the episode with discount 0 and truncation at ``max_steps`` with discount 1, and ``step`` on a
 fresh environment, or after the last step, begins a new episode and ignores its action.
 """
 
@@ -36,11 +36,11 @@ class RobotEnvironment(dm_env.Environment):
     Args:
         domain: a robot (any rrtpi_mj Domain).
         seed: the randomness of transition noise and random starts (a seed or a numpy Generator).
-        horizon: the most steps per episode (default: the closed-loop policy's step cap).
+        max_steps: the most steps per episode (default: the closed-loop policy's step cap).
         random_start: begin each episode at a uniform non-terminal state instead of the start.
 
     Raises:
-        ConfigurationError: a bad domain, seed or horizon.
+        ConfigurationError: a bad domain, seed or max_steps.
     """
 
     def __init__(
@@ -48,10 +48,10 @@ class RobotEnvironment(dm_env.Environment):
         domain: Domain,
         *,
         seed: int | np.random.Generator | None = None,
-        horizon: int | None = None,
+        max_steps: int | None = None,
         random_start: bool = False,
     ) -> None:
-        self.episode = Episode(domain, horizon=horizon, random_start=random_start)
+        self.episode = Episode(domain, max_steps=max_steps, random_start=random_start)
         self.domain = domain
         if isinstance(seed, np.random.Generator):
             self.rng = seed
@@ -95,17 +95,18 @@ class RobotEnvironment(dm_env.Environment):
         return specs.BoundedArray((), np.float64, 0.0, 1.0, name="discount")
 
 
-def make_dm_env(env_id: str, *, seed: int | np.random.Generator | None = None, horizon: int | None = None,
+def make_dm_env(env_id: str, *, seed: int | np.random.Generator | None = None, max_steps: int | None = None,
                 random_start: bool = False, **options: Any) -> RobotEnvironment:
     """The dm_env environment of a registered id (``rrtpi_mj.envs.env_ids()``).
 
     Args:
         env_id: e.g. "rrtpi_mj/Reacher-easy-v0".
-        seed, horizon, random_start: as ``RobotEnvironment``'s.
+        seed, max_steps, random_start: as ``RobotEnvironment``'s.
         options: constructor arguments of the robot's preset (controller, mdp, step, ...).
 
     Raises:
         ConfigurationError: an unknown id or option.
     """
     robot, preset = parse_env_id(env_id)
-    return RobotEnvironment(make_robot(robot, preset, options), seed=seed, horizon=horizon, random_start=random_start)
+    domain = make_robot(robot, preset, options)
+    return RobotEnvironment(domain, seed=seed, max_steps=max_steps, random_start=random_start)

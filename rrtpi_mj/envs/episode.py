@@ -6,7 +6,7 @@ the target of one extension, the point ExtendTowards steers to. One step is one
 ``domain.extend`` (the robot's local controller in MuJoCo, every substep checked by its terminal
 detector), and its reward and terminal kind come from the domain's MDP (``mdp="paper"`` or
 ``"control"``). A terminal state (goal, puddle, obstacle) ends the episode (termination), and
-``horizon`` steps end it too (truncation).
+``max_steps`` steps end it too (truncation).
 
 An extension the planner would refuse (it diverged, left the state space's bounds, or moved less
 than ``domain.min_move``) leaves the state where it was. It still costs the step reward, and it
@@ -36,7 +36,7 @@ class Step:
         observation: (d,) the state reached, a fresh array.
         reward: the transition's reward.
         terminated: the state reached is terminal (the goal or a hazard).
-        truncated: the horizon was reached in a non-terminal state.
+        truncated: ``max_steps`` was reached in a non-terminal state.
         info: ``terminal`` (the Terminal name: "NONE", "GOAL", "HAZARD"), ``valid`` (whether the
             planner would accept the extension), ``diverged`` (whether its simulation diverged)
             and ``steps`` (transitions so far).
@@ -54,23 +54,26 @@ class Episode:
 
     Args:
         domain: the generative model (any rrtpi_mj Domain).
-        horizon: the most transitions per episode, after which it is truncated. The default is the
+        max_steps: the most transitions per episode, after which it is truncated. The default is the
             closed-loop policy's cap: 4 times the state space's diagonal over its candidate radius.
         random_start: reset to a state drawn uniformly outside the terminal regions instead of
             the domain's start.
 
     Raises:
-        ConfigurationError: a bad domain, horizon or random_start.
+        ConfigurationError: a bad domain, max_steps or random_start.
     """
 
-    def __init__(self, domain: Domain, *, horizon: int | None = None, random_start: bool = False) -> None:
+    def __init__(self, domain: Domain, *, max_steps: int | None = None, random_start: bool = False) -> None:
         if not isinstance(domain, Domain):
             raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
         if not isinstance(random_start, bool | np.bool_):
             raise ConfigurationError(f"random_start must be True or False, got {random_start!r}")
         self.domain = domain
-        radius = domain.policy_radius or getattr(domain, "step", None) or 1.0
-        self.horizon = positive_int(default_max_steps(domain.space, radius) if horizon is None else horizon, "horizon")
+        if max_steps is None:
+            if not domain.policy_radius:
+                raise ConfigurationError(f"{type(domain).__name__} has no policy_radius: give max_steps")
+            max_steps = default_max_steps(domain.space, domain.policy_radius)
+        self.max_steps = positive_int(max_steps, "max_steps")
         self.random_start = bool(random_start)
         space = domain.space
         #: the box every observation lies in (wrapped coordinates in [low, high))
@@ -147,7 +150,7 @@ class Episode:
             reward = float(self.domain.step_reward)
         self.steps += 1
         terminated = code != Terminal.NONE
-        truncated = not terminated and self.steps >= self.horizon
+        truncated = not terminated and self.steps >= self.max_steps
         self.done = terminated or truncated
         info = {"terminal": Terminal(code).name, "valid": valid, "diverged": diverged, "steps": self.steps}
         return Step(self.state.copy(), reward, terminated, truncated, info)

@@ -9,7 +9,7 @@
     observation, info = env.reset(seed=0)
     observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
-Keyword arguments other than the environment's own (``render_mode``, ``horizon``,
+Keyword arguments other than the environment's own (``render_mode``, ``max_steps``,
 ``random_start``, ``render_size``) go to the robot's preset (``controller``, ``mdp``, ``step``,
 ``noise_std``, ...). ``RobotEnv(domain)`` wraps a robot built in Python, e.g. the ``domain`` of
 an RRTPI run, whose ``result.policy()`` then acts in it: ``action = policy(observation)``.
@@ -42,7 +42,7 @@ class RobotEnv(gymnasium.Env):
 
     Observation: the planning state, a float64 Box over the state space (wrapped joints in
     [-pi, pi)). Action: the target of one extension, a float64 Box over the same space. Reward
-    and termination come from the domain's MDP, and truncation comes at ``horizon`` steps.
+    and termination come from the domain's MDP, and truncation comes at ``max_steps`` steps.
 
     Args:
         domain: a robot (any rrtpi_mj Domain; rendering needs a Robot), or None to build one
@@ -51,7 +51,7 @@ class RobotEnv(gymnasium.Env):
         preset: one of that robot's presets.
         render_mode: None or "rgb_array" (the robot's MuJoCo scene from its camera, the
             episode's trail drawn in, by the renderer the videos use).
-        horizon: the most steps per episode (default: the closed-loop policy's step cap).
+        max_steps: the most steps per episode (default: the closed-loop policy's step cap).
         random_start: reset to a uniform non-terminal state instead of the robot's start.
         render_size: (width, height) of the frames.
         options: constructor arguments of the robot's preset (controller, mdp, step, ...).
@@ -70,7 +70,7 @@ class RobotEnv(gymnasium.Env):
         robot: str | None = None,
         preset: str | None = None,
         render_mode: str | None = None,
-        horizon: int | None = None,
+        max_steps: int | None = None,
         random_start: bool = False,
         render_size: tuple[int, int] = (480, 480),
         **options: Any,
@@ -85,7 +85,7 @@ class RobotEnv(gymnasium.Env):
             raise ConfigurationError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if render_mode is not None and not isinstance(domain, Robot):
             raise ConfigurationError(f"rendering needs a Robot (a MuJoCo model), got a {type(domain).__name__}")
-        self.episode = Episode(domain, horizon=horizon, random_start=random_start)
+        self.episode = Episode(domain, max_steps=max_steps, random_start=random_start)
         self.domain = domain
         self.render_mode = render_mode
         self.render_size = render_size
