@@ -435,7 +435,7 @@ def plan_path(
     goals = np.zeros((0, dim)) if goal_states is None else space.normalize(_as_states(goal_states, dim, "goal_states"))
     span = np.where(space.wrap, space.period, np.asarray(space.high) - np.asarray(space.low))
     size = float(np.linalg.norm(span))
-    min_move = float(getattr(domain, "min_move", 0.0) or 0.0)
+    min_move = float(domain.min_move)
     tol = _positive_option(tolerance, 10 * min_move if min_move > 0 else 1e-6 * size, "tolerance")
     gain = _positive_option(
         min_gain, max(min_move, GAIN_FRACTION * space.path_length(path)), "min_gain", allow_zero=True

@@ -352,7 +352,7 @@ class _Growth:
         self.indexed = 1  # of those, the ones in the indexes (and rewired); the rest wait for flush()
         # Noise is drawn per sample, from a stream of its own, so that no extension's noise
         # depends on which others share its batch; RRST*'s connections draw from another.
-        self.noise_dim = int(getattr(domain, "noise_dim", 0) or 0)
+        self.noise_dim = int(domain.noise_dim)
         self.noise_rng: np.random.Generator | None = None
         self.connect_rng = rng
         if self.noise_dim > 0:

@@ -12,7 +12,6 @@ import numpy as np
 from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import Experience, ValueFunction, default_regressor, fitted_policy_evaluation, prepare_regressor
-from rrtpi_mj.mdp import PAPER
 from rrtpi_mj.particles import PDF_KINDS, GoalBiased, ParticlePdf
 from rrtpi_mj.plan import Plan, plan_tree
 from rrtpi_mj.policy import GreedyPolicy, Rollout, noisy_domain
@@ -145,7 +144,7 @@ class Result:
         if self.trees:
             sizes = [len(tree) for tree in self.trees]
             shown = ", ".join(map(str, sizes)) if len(sizes) <= 8 else f"{sizes[0]}, ..., {sizes[-1]}"
-            unit = getattr(self.domain, "state_unit", "")
+            unit = self.domain.state_unit
             reach = "reaches" if self.reached_goal else "does not reach"
             lines += [
                 f"  tree sizes (nodes): {shown}",
@@ -348,7 +347,7 @@ class RRTPI:
         samples = positive_int(samples, "samples", maximum=MAX_SAMPLES)
         particles = positive_int(particles, "particles", maximum=MAX_SAMPLES)
         batch = check_batch(batch)
-        mdp = getattr(domain, "mdp", PAPER)
+        mdp = domain.mdp
         if max_fpe_iterations is None:
             max_fpe_iterations = mdp.max_fpe_iterations
         max_fpe_iterations = positive_int(max_fpe_iterations, "max_fpe_iterations")

@@ -11,6 +11,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.mdp import MDP, PAPER
 from rrtpi_mj.regions import Region
 
 __all__ = [
@@ -156,6 +157,10 @@ class Domain(abc.ABC):
     min_move: float = 0.0
     #: the reward of a transition that ends in no terminal state
     step_reward: float = -1.0
+    #: the reward model and the RRTPI settings it recommends (rrtpi_mj.mdp)
+    mdp: MDP = PAPER
+    #: the unit of the planning states (and path lengths), for what a person reads
+    state_unit: str = ""
     #: names of the planning coordinates, for files and plots
     state_names: tuple[str, ...] = ()
     #: the fraction of tree samples RRTPI draws from ``goal_states()`` by default (goal
@@ -168,6 +173,11 @@ class Domain(abc.ABC):
         targets lie, the RRST* connection cap and the control MDP's step scale. None: the domain
         has none, and the policy and environments need an explicit radius and max_steps."""
         return None
+
+    @property
+    def noise_dim(self) -> int:
+        """Standard normal numbers one extension draws (0 when the transitions are deterministic)."""
+        return 0
 
     def goal_states(self) -> np.ndarray | None:
         """(G, d) states in the goal for goal-biased sampling, a fixed set (the same on every

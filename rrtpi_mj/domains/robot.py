@@ -368,7 +368,7 @@ class Robot(Domain):
     @property
     def noise_dim(self) -> int:
         """Standard normal numbers one extension draws (the controller's; 0 when deterministic)."""
-        return int(getattr(self.controller, "noise_dim", 0))
+        return int(self.controller.noise_dim)
 
     def extend(
         self, states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, noise: np.ndarray | None = None
