@@ -4,11 +4,8 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import difflib
-import os
 import shlex
-import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -354,101 +351,47 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from rrtpi_mj.domains import ROBOTS, robot_class
+    from rrtpi_mj.commands.experiment import compare, reproduce
     from rrtpi_mj.errors import ConfigurationError
-    from rrtpi_mj.experiments.methods import METHODS, TREE_METHODS
-    from rrtpi_mj.experiments.reproduce import PAPER, compare_jobs, configs_for, reproduce_jobs, run_experiment
 
-    robot = args.robot
-    cls = robot_class(robot)
-    preset = args.preset or cls.DEFAULT_PRESET
-    if args.controller is not None and args.controller not in cls.CONTROLLERS:
-        others = [name for name in ROBOTS if args.controller in robot_class(name).CONTROLLERS]
-        raise ConfigurationError(
-            f"--controller {args.controller} is not a controller of the {robot} robot; its controllers are "
-            f"{', '.join(cls.CONTROLLERS)}" + (f" (--robot {others[0]} has {args.controller})" if others else "")
-        )
-    controller = args.controller or ("kinematic" if robot == "puddle" else cls.CONTROLLERS[0])
-    levels = args.noise_std
-    for noise in levels:  # bad options fail here, once
-        cls.preset(preset, controller=controller, **({"noise_std": noise} if noise else {}))
-    noise_part = "-noise" + "_".join(f"{x:g}" for x in levels) if levels != (0.0,) else ""
-    suffix = ("" if (robot, preset) == ("puddle", "paper") else f"{robot}-{preset}-") + controller + noise_part
-    where = "paper preset" if (robot, preset) == ("puddle", "paper") else f"{robot} {preset} preset"
-    noise_title = f", setpoint noise {', '.join(f'{x:g}' for x in levels)}" if levels != (0.0,) else ""
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    allowed = TREE_METHODS if args.command == "reproduce" else METHODS
-    bad = [m for m in methods if m not in allowed]
-    if bad or not methods:
-        raise ConfigurationError(
-            f"--methods must be a comma-separated list from {', '.join(allowed)}, got {args.methods!r}"
-        )
+    common = {
+        "runs": args.runs,
+        "methods": args.methods.split(","),
+        "robot": args.robot,
+        "preset": args.preset,
+        "controller": args.controller,
+        "noise_levels": args.noise_std,
+        "batch": args.batch,
+        "backend": args.backend,
+        "workers": args.workers,
+        "address": args.address,
+        "out": args.out,
+        "progress": not args.quiet,
+    }
     if args.command == "reproduce":
-        configs = configs_for(args.total)
-        jobs = reproduce_jobs(
-            args.runs,
-            controller,
-            configs,
-            methods=methods,
-            noise_levels=levels,
-            robot=robot,
-            preset=preset,
-            batch=args.batch,
-        )
-        title = f"Reproduction, {where}, {controller} controller{noise_title}, {args.runs} runs"
-        if args.total != 15000:
-            suffix += f"-total{args.total}"
-        if methods != ["rrtpi"]:
-            suffix += "-" + "-".join(methods)
-        out = args.out or Path(f"runs/reproduce-{suffix}")
-        kind, paper = "configurations", PAPER if (robot, preset, args.total) == ("puddle", "paper", 15000) else None
+        outcome = reproduce(total=args.total, **common)
     else:
         try:
             budgets = [int(b) for b in args.budgets.split(",") if b.strip()]
         except ValueError:
             raise ConfigurationError(f"--budgets must be integers separated by commas, got {args.budgets!r}") from None
-        if not budgets or min(budgets) < 5:
-            raise ConfigurationError(f"--budgets must be integers >= 5, got {args.budgets!r}")
-        jobs = compare_jobs(
-            args.runs, controller, budgets, methods, noise_levels=levels, robot=robot, preset=preset, batch=args.batch
-        )
-        title = f"Baselines, {where}, {controller} controller{noise_title}, {args.runs} runs per point"
-        out = args.out or Path(f"runs/compare-{suffix}")
-        kind, paper = "samples", None
-    started = time.perf_counter()
-    _, table = run_experiment(
-        jobs,
-        out,
-        title=title,
-        plot=kind,
-        paper=paper,
-        backend=args.backend,
-        workers=args.workers,
-        address=args.address,
-        progress=not args.quiet,
-    )
-    print(table)
-    print(f"wrote {out}/ (results.jsonl, summary.md, summary.csv, plot.png) in {time.perf_counter() - started:.0f} s")
+        outcome = compare(budgets=budgets, **common)
+    print(outcome.table)
+    print(f"wrote {outcome.directory}/ (results.jsonl, summary.md, summary.csv, plot.png) in {outcome.seconds:.0f} s")
     return 0
 
 
 def _figures(args: argparse.Namespace) -> int:
-    from rrtpi_mj.viz.figures import FigureSpec, write_figures
+    from rrtpi_mj.commands.figures import make_figures
 
-    spec = FigureSpec(seed=args.seed, controller=args.controller)
-    if args.quick:
-        spec = FigureSpec(
-            rrt_nodes=300,
-            rrst_samples=300,
-            long_samples=1500,
-            short_samples=300,
-            reacher_samples=300,
-            particles=2000,
-            seed=args.seed,
-            controller=args.controller,
-        )
     started = time.perf_counter()
-    write_figures(args.out, spec, report=lambda path: print(f"wrote {path} ({time.perf_counter() - started:.1f} s)"))
+    make_figures(
+        args.out,
+        seed=args.seed,
+        controller=args.controller,
+        quick=args.quick,
+        report=lambda path: print(f"wrote {path} ({time.perf_counter() - started:.1f} s)"),
+    )
     return 0
 
 
@@ -466,81 +409,11 @@ def _add_video_options(parser: argparse.ArgumentParser) -> None:
 def _render(
     run_dir: Path, out: Path | None, fps: int, size: str, speed: float | None, quiet: bool, strip: Path | None = None
 ) -> int:
-    import numpy as np
+    from rrtpi_mj.commands.render import describe, render_run
 
-    from rrtpi_mj.errors import OutputDirectoryError
-    from rrtpi_mj.manifest import read_manifest, record
-    from rrtpi_mj.run_directory import load_run
-    from rrtpi_mj.viz.video import parse_size, render_video
-
-    width_height = parse_size(size)
-    saved = load_run(run_dir)
-    if out is None:
-        out = saved.directory / "video.mp4"
-        if out.exists() and out.name not in read_manifest(saved.directory):
-            raise OutputDirectoryError(
-                f"{out} exists and was not written by rrtpi-mj (it is not in the run's manifest.json); "
-                "move it away or pass --out FILE.mp4"
-            )
-    seed = int(saved.metrics.get("config", {}).get("seed", 0))
-    stats = render_video(
-        saved.domain,
-        saved.best_path,
-        out,
-        tree_states=saved.states,
-        tree_parents=saved.parents,
-        node_values=saved.values,
-        fps=fps,
-        size=width_height,
-        speed=speed,
-        progress=not quiet,
-        rng=np.random.default_rng(seed),
-        strip=strip,
-        motions=saved.plan_motions or None,  # the plan's motions when it has any, else the tree path replayed
-        substep_seconds=saved.plan_substep_seconds,
-    )
-    # A video (or strip) inside the run directory is the run's: listed in its manifest, so that
-    # --force replaces it with the run, and a resume of the finished run leaves it alone.
-    inside = [p.name for p in (out, strip) if p is not None and p.resolve().parent == saved.directory.resolve()]
-    if inside:
-        record(saved.directory, inside, "render")
-    ended = {0: "ends in no terminal region", 1: "ends in the goal", 2: "ends in a hazard"}[stats.terminal]
-    print(
-        f"wrote {stats.path}: {stats.frames} frames, {stats.width}x{stats.height} at {stats.fps} fps, "
-        f"{stats.simulated_seconds:.1f} s simulated at {stats.speed:.2f}x; the replay {ended}; "
-        f"rendered at {stats.render_fps:.1f} frames/s"
-    )
+    stats = render_run(run_dir, out, fps=fps, size=size, speed=speed, progress=not quiet, strip=strip)
+    print(describe(stats))
     return 0
-
-
-class _ProgressBar:
-    """A tqdm bar over all the nodes of all iterations, fed by RRTPI's Progress events."""
-
-    def __init__(self, iterations: int, samples: int, enabled: bool) -> None:
-        from tqdm.auto import tqdm
-
-        # disable=None: shown on a terminal, silent when stderr is a file or a pipe (CI logs).
-        self.bar = tqdm(
-            total=iterations * samples,
-            unit="node",
-            disable=None if enabled else True,
-            dynamic_ncols=True,
-            mininterval=0.2,
-        )
-        self.samples = samples
-        self.iteration = 0
-
-    def __call__(self, event: Any) -> None:
-        if event.phase == "rrst":
-            if event.iteration != self.iteration:
-                self.iteration = event.iteration
-                self.bar.set_description(f"iteration {event.iteration}/{event.iterations}", refresh=False)
-            self.bar.update((event.iteration - 1) * self.samples + event.done - self.bar.n)
-        else:
-            self.bar.set_postfix_str(f"last FPE: {event.done} regressions", refresh=False)
-
-    def close(self) -> None:
-        self.bar.close()
 
 
 #: the options that may be given with --resume (the rest are read back from the run)
@@ -569,7 +442,10 @@ def _resumed_args(args: argparse.Namespace, argv: Sequence[str]) -> tuple[argpar
     raw = saved.info.get("argv")
     saved_argv: list[str] = list(raw) if isinstance(raw, list) and all(isinstance(a, str) for a in raw) else []
     if saved_argv[:1] != ["run"]:
-        raise CheckpointError(f"{run_dir}/checkpoint/run.json has no valid argv (command line); the file is corrupt")
+        raise CheckpointError(
+            f"{run_dir}/checkpoint/run.json has no valid argv (command line); the file is corrupt, or the run was "
+            "started from Python without one (resume it with rrtpi_mj.commands.run.run_robot(..., resume=True))"
+        )
     try:
         resumed = build_parser().parse_args(saved_argv)
     except SystemExit:
@@ -594,288 +470,118 @@ def _finished_run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     return 0
 
 
-def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    from rrtpi_mj.checkpoint import run_lock
-
-    with contextlib.ExitStack() as stack:
-        if args.resume is not None:
-            from rrtpi_mj.checkpoint import CHECKPOINT, CheckpointError
-            from rrtpi_mj.errors import ConfigurationError
-            from rrtpi_mj.run_directory import check_output_dir
-
-            if not Path(args.resume).is_dir():
-                raise ConfigurationError(f"--resume {args.resume}: no such run directory")
-            if not (Path(args.resume) / CHECKPOINT / "run.json").is_file():
-                raise CheckpointError(
-                    f"--resume {args.resume}: it holds no checkpoint/run.json, so it is not a run to resume"
-                )
-            if (Path(args.resume) / "metrics.json").is_file():
-                return _finished_run(args, argv)
-            # The directory the run will be written to: refused now, not after the work, if it
-            # is the current directory or one above it.
-            args.resume = check_output_dir(args.resume, force=True)
-            stack.enter_context(run_lock(args.resume))
-        return _run_locked(args, argv, stack)
-
-
-def _layout(args: argparse.Namespace, saved: Any) -> dict[str, Any] | None:
-    """The run's layout: read from --layout FILE, or for a resumed run the copy in its checkpoint."""
-    if saved is not None:
-        return saved.info.get("layout")
-    if args.layout is None:
-        return None
-    from rrtpi_mj.layout import read_layout
-
-    return read_layout(args.layout)
-
-
-def _world(args: argparse.Namespace, layout: dict[str, Any] | None) -> Any:
-    """The robot of ``rrtpi-mj run ROBOT``: its preset with the options (and the layout) given."""
+def _robot_spec(args: argparse.Namespace, layout: dict[str, Any] | None) -> Any:
+    """The robot of ``rrtpi-mj run ROBOT``: its preset, the options given and the layout."""
+    from rrtpi_mj.commands.run import RobotSpec
     from rrtpi_mj.domains import robot_class
 
-    cls = robot_class(args.robot)
-    overrides: dict[str, Any] = {"controller": args.controller}
+    options: dict[str, Any] = {"controller": args.controller}
     for option in ("step", "horizon"):
         if getattr(args, option) is not None:
-            overrides[option] = getattr(args, option)
+            options[option] = getattr(args, option)
     if args.noise_std:
-        overrides["noise_std"] = args.noise_std
+        options["noise_std"] = args.noise_std
     if getattr(args, "mdp", "paper") != "paper":
-        overrides["mdp"] = args.mdp
-    overrides.update(cls.cli_overrides(args))
-    world = cls.preset(args.preset, **overrides)  # the options' own errors, before the layout's
-    if layout is None:
-        return world
-    from rrtpi_mj.layout import robot_from_layout
-
-    return robot_from_layout(cls, layout, preset=args.preset, where=str(args.layout), **overrides)
+        options["mdp"] = args.mdp
+    options.update(robot_class(args.robot).cli_overrides(args))
+    source = None if args.layout is None else str(args.layout)
+    return RobotSpec(args.robot, args.preset, options, layout, source)
 
 
-def _sig(x: float) -> str:
-    """A number to 4 significant digits."""
-    return f"{x:#.4g}"
+def _run_options(args: argparse.Namespace) -> Any:
+    from rrtpi_mj.commands.run import RunOptions
 
-
-def _report(
-    args: argparse.Namespace,
-    world: Any,
-    result: Any,
-    rollout: Any,
-    optimum: float | None,
-    wall: float,
-    policy: dict[str, Any] | None = None,
-    plan: Any | None = None,
-) -> None:
-    """What a person reads after a run: the iterations, the best path and the policy, with units."""
-    unit = getattr(world, "state_unit", "")
-    joint = " in joint space" if getattr(world, "workspace_names", ()) else ""
-
-    def length(x: float) -> str:
-        ratio = f" ({x / optimum:.3f} x the optimum {_sig(optimum)} {unit})" if optimum else ""
-        return f"{_sig(x)} {unit}{joint}{ratio}"
-
-    where = args.preset if args.layout is None else f"layout {args.layout}"
-    print(
-        f"{args.robot}/{where}, {args.controller} controller, {args.iterations} x {args.samples} samples, "
-        f"seed {args.seed}"
-    )
-    head = f"path ({unit})"
-    w = len(head)
-    print(
-        f"{'iter':>4} {'nodes':>7} {'goal nodes':>10} {'FPE its':>7} {'FPE stop':>9} {'seconds':>8} {head:>{w}}  goal"
-    )
-    for h in result.history:
-        print(
-            f"{h.iteration:>4} {h.tree_size:>7} {h.goal_nodes:>10} {h.fpe_iterations:>7} {h.fpe_stopped:>9} "
-            f"{h.seconds:>8.2f} {_sig(h.best_path_length):>{w}}  {'yes' if h.reached_goal else 'no'}"
-        )
-    print(
-        f"best tree path ({args.best}): length {length(result.path_length())}, "
-        f"{'reaches' if result.reached_goal else 'does not reach'} the goal; {wall:.1f} s"
-    )
-    if joint:
-        import numpy as np
-
-        tip = world.workspace(result.best_path())
-        tip_length = float(np.linalg.norm(np.diff(tip, axis=0), axis=1).sum())
-        print(
-            f"  its fingertip moves {_sig(tip_length)} {getattr(world, 'workspace_unit', '')} (straight between nodes)"
-        )
-    if plan is not None:
-        print(
-            f"plan (the tree path shortened by the {args.controller} controller's own motions): length "
-            f"{length(plan.length)}, {'reaches' if plan.reached_goal else 'does not reach'} the goal; "
-            f"{plan.shortcuts_accepted + plan.goal_moves_accepted} of "
-            f"{plan.shortcuts_tried + plan.goal_moves_tried} candidates accepted, {plan.seconds:.1f} s"
-        )
-    print(
-        f"closed-loop policy on V: length {length(rollout.length)}, "
-        f"{'reaches' if rollout.reached_goal else 'does not reach'} the goal ({rollout.stopped}, {rollout.steps} steps)"
-    )
-    if policy is not None:
-        mean = policy["mean_ratio_to_optimum"]
-        print(
-            f"closed-loop policy from {policy['starts']} random starts: reaches the goal from "
-            f"{100 * policy['reach_rate']:.0f}%" + (f", {mean:.3f} x the optimum from each start" if mean else "")
-        )
-
-
-def _run_locked(args: argparse.Namespace, argv: Sequence[str], stack: contextlib.ExitStack) -> int:
-    from rrtpi_mj.checkpoint import CHECKPOINT, restore_result, run_lock, save_iteration, start_checkpoint
-    from rrtpi_mj.manifest import remove_entries, remove_entry, unrecorded
-    from rrtpi_mj.rrtpi import RRTPI
-    from rrtpi_mj.run_directory import check_output_dir, optimal_length, write_run
-
-    saved = None
-    if args.resume is not None:
-        args, argv, saved = _resumed_args(args, argv)
-    name = args.robot
-    layout = _layout(args, saved)
-    label = args.preset if args.layout is None else Path(args.layout).stem
-    out = args.out or Path("runs") / f"{name}-{label}-{args.controller}-seed{args.seed}"
-    if saved is None:
-        out = check_output_dir(out, force=args.force)
-    # --force keeps the files of an earlier finished run here until the new one is complete.
-    replaced = out.parent / f".{out.name}.replaced"
-    moved_aside = False
-    world = _world(args, layout)
-    rrtpi = RRTPI(
-        world,
+    return RunOptions(
+        iterations=args.iterations,
         samples=args.samples,
-        seed=args.seed,
         particles=args.particles,
+        seed=args.seed,
+        best=args.best,
+        terminal_nearest=args.terminal_nearest,
+        pdf="paper" if args.paper_sampling else "regularized",
+        batch=args.batch,
+        goal_bias=args.goal_bias,
         tolerance=args.tolerance,
         max_fpe_iterations=args.max_fpe_iterations,
-        terminal_nearest=args.terminal_nearest,
-        batch=args.batch,
-        best=args.best,
-        pdf="paper" if args.paper_sampling else "regularized",
-        goal_bias=args.goal_bias,
+        policy_starts=getattr(args, "policy_starts", None),
+        figures=not args.no_figures,
     )
-    resume = None
-    if saved is not None:
-        if saved.info.get("config") != {**rrtpi.config(), "iterations": args.iterations}:
-            from rrtpi_mj.checkpoint import CheckpointError
 
-            raise CheckpointError(
-                f"{out} was started with other settings than this version of rrtpi_mj gives the same command "
-                "(its checkpoint/run.json config differs); it cannot be resumed exactly: start it again"
+
+def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from rrtpi_mj.checkpoint import CHECKPOINT
+    from rrtpi_mj.commands.run import ProgressBar, StoppedRun, check_resumable, report, run_robot
+    from rrtpi_mj.run_directory import check_output_dir
+
+    resume = args.resume is not None
+    layout = None
+    if resume:
+        if not check_resumable(args.resume):
+            return _finished_run(args, argv)
+        # The directory the run will be written to: refused now, not after the work, if it
+        # is the current directory or one above it.
+        args.resume = check_output_dir(args.resume, force=True)
+        args, argv, saved = _resumed_args(args, argv)
+        layout = saved.info.get("layout")  # the run's own copy, whatever the file says now
+    elif args.layout is not None:
+        from rrtpi_mj.layout import read_layout
+
+        layout = read_layout(args.layout)
+    name = args.robot
+    bar = ProgressBar(args.iterations, args.samples, enabled=not args.quiet)
+    stopped: list[StoppedRun] = []
+
+    def on_stop(stop: StoppedRun) -> None:
+        bar.close()
+        stopped.append(stop)
+        aside = ""
+        if stop.kept_aside is not None:
+            aside = f"\nThe earlier run's files are kept in {stop.kept_aside} until this one finishes."
+        saved_note = f"iterations 1-{stop.done} are saved in {stop.directory / CHECKPOINT}"
+        if isinstance(stop.error, KeyboardInterrupt):
+            if stop.restored:
+                print(
+                    f"\nrrtpi-mj: interrupted before an iteration finished; {stop.directory} holds the earlier run",
+                    file=sys.stderr,
+                )
+                return
+            kept = saved_note if stop.done else "no iteration had finished"
+            print(
+                f"\nrrtpi-mj: interrupted in iteration {stop.done + 1} of {stop.iterations}; {kept}.\n"
+                f"Resume with: rrtpi-mj run {name} --resume {shlex.quote(str(stop.directory))}{aside}",
+                file=sys.stderr,
             )
-        resume = restore_result(rrtpi, saved, args.iterations)
-        print(f"resuming {out}: iterations 1-{len(resume.trees)} of {args.iterations} are done", flush=True)
-    else:
-        if out.exists() and args.force:
-            stack.enter_context(run_lock(out))  # refused while another process writes it
-            # Only what the earlier run wrote (its manifest) goes; the user's files stay.
-            if (out / "metrics.json").is_file():
-                # The earlier finished run's files are kept aside until this one is written.
-                shutil.rmtree(replaced, ignore_errors=True)
-                remove_entries(out, into=replaced)
-                moved_aside = True
-            else:  # an interrupted run: what it had finished is given up (--force)
-                remove_entries(out)
-        stack.enter_context(run_lock(out))
-        info = {"robot": name, "argv": list(argv), "config": {**rrtpi.config(), "iterations": args.iterations}}
-        start_checkpoint(out, {**info, **({"layout": layout} if layout is not None else {})})
-    done = 0 if resume is None else len(resume.trees)
-
-    def save(result: Any) -> None:
-        nonlocal done
-        save_iteration(out, result)
-        done = len(result.trees)
-
-    bar = _ProgressBar(args.iterations, args.samples, enabled=not args.quiet)
-    started = time.perf_counter()
-
-    def put_back() -> bool:
-        """Before any new iteration is saved, an interrupted --force run restores the earlier one."""
-        if moved_aside and done == 0 and replaced.is_dir():
-            remove_entries(out)  # what the new run wrote
-            for entry in replaced.iterdir():
-                if (out / entry.name).exists():
-                    remove_entry(out / entry.name)  # e.g. the new run's lock folder
-                os.replace(entry, out / entry.name)
-            replaced.rmdir()
-            return True
-        return False
-
-    def kept_aside() -> str:
-        return f"\nThe earlier run's files are kept in {replaced} until this one finishes." if replaced.is_dir() else ""
+        elif not stop.restored and isinstance(stop.error, RRTPIError):
+            note = saved_note if stop.done else "no iteration had finished"
+            print(f"rrtpi-mj: the run stopped in iteration {stop.done + 1}: {note}.{aside}", file=sys.stderr)
 
     try:
-        result = rrtpi.run(args.iterations, callback=bar, resume=resume, on_iteration=save)
-    except KeyboardInterrupt:
-        bar.close()
-        if put_back():
-            print(f"\nrrtpi-mj: interrupted before an iteration finished; {out} holds the earlier run", file=sys.stderr)
-            return 130
-        kept = f"iterations 1-{done} are saved in {out / CHECKPOINT}" if done else "no iteration had finished"
-        print(
-            f"\nrrtpi-mj: interrupted in iteration {done + 1} of {args.iterations}; {kept}.\n"
-            f"Resume with: rrtpi-mj run {name} --resume {shlex.quote(str(out))}{kept_aside()}",
-            file=sys.stderr,
+        outcome = run_robot(
+            _robot_spec(args, layout),
+            _run_options(args),
+            args.out,
+            force=args.force,
+            resume=resume,
+            argv=argv,
+            progress=bar,
+            notify=lambda line: print(line, flush=True),
+            on_stop=on_stop,
         )
-        return 130
-    except BaseException as exc:
-        bar.close()
-        if not put_back() and isinstance(exc, RRTPIError):
-            note = f"iterations 1-{done} are saved in {out / CHECKPOINT}" if done else "no iteration had finished"
-            print(f"rrtpi-mj: the run stopped in iteration {done + 1}: {note}.{kept_aside()}", file=sys.stderr)
+    except KeyboardInterrupt:
+        if stopped:  # in RRTPI's iterations: on_stop said what was saved and how to resume
+            return 130
         raise
     finally:
         bar.close()
-    wall = time.perf_counter() - started
-    rollout = result.rollout(seed=args.seed)
-    plan = result.plan(seed=args.seed)
-    extra = {"robot": name, "preset": args.preset, "command": shlex.join(["rrtpi-mj", *argv]), "wall_seconds": wall}
-    if args.layout is not None:
-        extra["layout"] = str(args.layout)
-    optimum = optimal_length(world)
-    if saved is not None:
-        extra["resumed_after_iteration"] = len(saved.trees)
-    policy_starts = getattr(args, "policy_starts", None)
-    if policy_starts is None:
-        policy_starts = 20 if getattr(args, "mdp", "paper") == "control" else 0
-    if policy_starts:
-        extra["policy"] = _policy_from_random_starts(result, world, policy_starts, args.seed)
-    write_run(
-        result,
-        out,
-        force=True,
-        figures=not args.no_figures,
-        extra=extra,
-        rollout=rollout,
-        optimum=optimum,
-        keep=(CHECKPOINT,),
-        plan=plan,
+    report(outcome, sys.stdout)
+    others = outcome.others
+    print(
+        f"wrote {outcome.directory}/"
+        + (f" (left alone there, not written by rrtpi-mj: {', '.join(others)})" if others else "")
     )
-    shutil.rmtree(replaced, ignore_errors=True)  # the earlier run (--force) is now replaced
-    _report(args, world, result, rollout, optimum, wall, extra.get("policy"), plan)
-    others = unrecorded(out)
-    print(f"wrote {out}/" + (f" (left alone there, not written by rrtpi-mj: {', '.join(others)})" if others else ""))
     if args.video:
-        return _render(out, None, 30, "640x480", None, args.quiet)
+        return _render(outcome.directory, None, 30, "640x480", None, args.quiet)
     return 0
-
-
-#: the lattice of an arm's certified optimum from each random start (see _policy_from_random_starts)
-RANDOM_START_CELLS = 128
-
-
-def _policy_from_random_starts(result: Any, world: Any, n: int, seed: int) -> dict[str, Any]:
-    """The policy's reach rate and length ratio (to the optimum from each start) from n random starts."""
-    import numpy as np
-
-    from rrtpi_mj.policy import evaluate_policy, random_starts
-    from rrtpi_mj.run_directory import optimal_length
-
-    def optimum(start: Any) -> float | None:
-        # An arm's certified bound costs seconds per start: a coarser lattice (still an upper
-        # bound on the optimum, about 0.1 % looser on the reacher) keeps 20 starts affordable.
-        return optimal_length(world.with_options(start=tuple(start.tolist())), cells=RANDOM_START_CELLS)
-
-    starts = random_starts(world, n, np.random.default_rng([seed, 13]))
-    return {"seed": seed, **evaluate_policy(result.policy(), starts, seed=seed, optimum=optimum).to_dict()}
 
 
 def _chosen_parser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
