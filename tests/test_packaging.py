@@ -43,13 +43,13 @@ def test_wheel_contains_models(tmp_path):
 
 
 def test_algorithm_modules_never_load_mujoco():
-    """The wall: nearest, particles, fpe, rrst and rrtpi import neither MuJoCo nor the viz layer."""
+    """The wall: nearest, particles, fpe, rrst and rrtpi import neither MuJoCo, the viz layer nor the commands."""
     code = (
         "import sys\n"
         "import rrtpi_mj.nearest, rrtpi_mj.particles, rrtpi_mj.fpe, rrtpi_mj.rrst, rrtpi_mj.rrtpi\n"
         "from rrtpi_mj import RRTPI\n"
-        "bad = [m for m in ('mujoco', 'matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli', 'rrtpi_mj.domains.puddle')"
-        " if m in sys.modules]\n"
+        "bad = [m for m in ('mujoco', 'matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli', 'rrtpi_mj.commands',"
+        " 'rrtpi_mj.domains.puddle') if m in sys.modules]\n"
         "print(bad)\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
