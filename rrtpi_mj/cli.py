@@ -1,5 +1,5 @@
 """The ``rrtpi-mj`` command line: ``run ROBOT [...]`` for every registered robot, ``render``, ``figures``,
-``reproduce`` and ``compare``."""
+``reproduce`` and ``compare``; it parses arguments, calls ``rrtpi_mj.commands`` and prints."""
 
 from __future__ import annotations
 
