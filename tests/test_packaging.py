@@ -44,15 +44,15 @@ def test_wheel_contains_models(tmp_path):
 
 
 def test_algorithm_modules_never_load_mujoco():
-    """The wall: nearest, particles, fpe, rrst and rrtpi import neither MuJoCo nor the viz layer."""
+    """The wall: nearest, particles, fpe, rrst and rrtpi import neither MuJoCo, the viz layer nor the commands."""
     code = (
         "import sys\n"
         "import rrtpi_mj.nearest, rrtpi_mj.particles, rrtpi_mj.fpe, rrtpi_mj.rrst, rrtpi_mj.rrtpi\n"
         "import rrtpi_mj.state_space, rrtpi_mj.tree_arrays, rrtpi_mj.optimum\n"
         "import rrtpi_mj.plan, rrtpi_mj.policy, rrtpi_mj.mdp, rrtpi_mj.envelope\n"
         "from rrtpi_mj import RRTPI\n"
-        "bad = [m for m in ('mujoco', 'matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli', 'rrtpi_mj.domains.puddle',"
-        " 'rrtpi_mj.envs', 'gymnasium', 'dm_env')"
+        "bad = [m for m in ('mujoco', 'matplotlib', 'rrtpi_mj.viz', 'rrtpi_mj.cli', 'rrtpi_mj.commands',"
+        " 'rrtpi_mj.domains.puddle', 'rrtpi_mj.envs', 'gymnasium', 'dm_env')"
         " if m in sys.modules]\n"
         "print(bad)\n"
     )
