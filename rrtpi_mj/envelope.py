@@ -8,7 +8,7 @@ worst return -1 / (1 - gamma) over most of the world and has no slope a greedy p
 follow (measured: V(start) = -50.00 at gamma 0.98 with kNN means, -49.95 with the regression
 tree; docs/results/policy.md).
 
-This regressor takes the best of them instead. Its prediction at x is
+This regressor takes the best of them instead. Its prediction at x is::
 
     V(x) = max over the k tuples whose start s_j is nearest x of  y_j - penalty * |x - s_j|,
 

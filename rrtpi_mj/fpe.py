@@ -99,7 +99,7 @@ class FPEResult:
         iterations: the number of regressions fitted.
         stopped: why it stopped: "tolerance" (the change fell below it), "plateau" (the
             change stopped falling for ``patience`` iterations) or "cap" (max_iterations).
-        deltas: (iterations,) max |V_{k+1}(s) - V_k(s)| over the samples, per iteration.
+        deltas: (iterations,) ``max |V_{k+1}(s) - V_k(s)|`` over the samples, per iteration.
     """
 
     value: ValueFunction
@@ -300,7 +300,7 @@ def fitted_policy_evaluation(
 ) -> FPEResult:
     """Evaluate V on D by fitted iteration: V_{k+1} = Regress(s, r + gamma V_k(s')).
 
-    Iterates until the change delta_k = max_i |V_{k+1}(s_i) - V_k(s_i)| on the samples is
+    Iterates until the change ``delta_k = max_i |V_{k+1}(s_i) - V_k(s_i)|`` on the samples is
     below ``tolerance``, or it has not reached a new minimum for ``patience`` iterations (a
     plateau), or ``max_iterations`` regressions were fitted.
 

@@ -101,7 +101,7 @@ class MDP:
 
         "tree": the paper code's regression tree (``min_samples_split=30``). "envelope": an
         ``EnvelopeRegressor`` over the domain's space (wrapped coordinates on circles), whose
-        penalty is one step's reward per step length: |step_reward| / the policy's radius
+        penalty is one step's reward per step length: ``|step_reward|`` / the policy's radius
         (the domain's ``policy_radius``, else its ``step``, else 1).
         """
         if self.regressor == "tree":

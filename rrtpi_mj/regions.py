@@ -241,7 +241,7 @@ class Box(Region):
 
 @dataclass(frozen=True)
 class Disc(Region):
-    """The open disc |p - center| < radius.
+    """The open disc ``|p - center| < radius``.
 
     Args:
         center: (x, y).

@@ -326,7 +326,7 @@ class SavedRun:
         directory: the run directory.
         metrics: metrics.json as a dict.
         domain: the robot rebuilt from the config in metrics.json.
-        states, parents, rewards, terminal, values: the final tree (tree.npz) and V at its nodes.
+        states: the final tree's nodes (tree.npz), with its parents, rewards, terminal and values (V).
         best_path_nodes: the node indices of the best path, first the root.
         plan_path: (K, d) the plan's states (plan.npz), None for a run written without one.
         plan_motions: the plan's motions, one (M_i, d) array per leg (None without a plan).

@@ -47,7 +47,7 @@ RobotT = TypeVar("RobotT", bound="Robot")
 #: the most physics steps one extension may simulate: a larger horizon makes every extension
 #: (and the rollout's state buffer, batch x horizon x state) so long that a run never ends
 MAX_HORIZON = 10_000
-#: the largest reward magnitude: V is bounded by max |r| / (1 - gamma), and the regressor's
+#: the largest reward magnitude: V is bounded by ``max |r| / (1 - gamma)``, and the regressor's
 #: squared errors of larger values overflow float64 (scikit-learn then refuses the targets)
 MAX_REWARD = 1e100
 

@@ -239,7 +239,7 @@ class GeomTerminals(TerminalDetector):
     contacts are enabled (with MuJoCo's native convex collision, which models such as
     dm_control's Jaco switch off), only robot-geom x hazard-geom pairs can collide (robot geoms get
     contype 1 / conaffinity 0, hazard geoms contype 0 / conaffinity 1, every other geom 0 / 0),
-    margins and gaps are 0, and explicit ``<pair>``s and ``<exclude>``s are removed. So the
+    margins and gaps are 0, and explicit ``<pair>`` and ``<exclude>`` elements are removed. So the
     model's dynamics are never changed: dm_control's reacher, which disables contacts, keeps
     them disabled in physics and is still checked against every link.
 

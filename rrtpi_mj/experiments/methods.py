@@ -1,6 +1,7 @@
 """One experiment run: a method on a robot preset with a seed, measured, as a JSON-able record.
 
 Methods, all given the same number of transitions (iterations x samples):
+
 - "rrtpi": RRTPI (the paper's algorithm).
 - "rrtpi-star": RRTPI growing RRST* trees (``rewire=True``: cheapest parents within the RRT*
   radius and rewiring, every connection simulated; ``rrtpi_mj.rewire``).
@@ -10,6 +11,7 @@ Methods, all given the same number of transitions (iterations x samples):
   targets, not linked into trees (the paper's claim that linked samples are better).
 - "random-walk": FPE on random-walk trajectories from the start, each step toward a uniformly
   random target, restarted at the start after a terminal state (the paper's other claim).
+
 The FPE baselines have no tree: they are measured by the closed-loop policy only. Every
 method is also measured by its closed-loop policy (``rrtpi_mj.policy.GreedyPolicy``).
 """
