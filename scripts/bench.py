@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """The performance benchmark (a script, not a test): every figure measured in one run, here.
 
-    python scripts/bench.py [--quick] [--skip-reproduction] [--json bench.json]
+    python scripts/bench.py [--quick] [--skip-reproduction] [--json bench.json] [--markdown bench.md]
+    python scripts/bench.py --from-json docs/results/bench.json --markdown docs/results/bench.md  # tables only
 
 1. RRST growth, nodes per second, with construct_rrst's default (batch "auto", which grows
    exactly the tree of Algorithm 2, batch 1): kinematic at 1e3, 1e4, 1e5 and 1e6 nodes, with
@@ -353,12 +354,82 @@ def targets_of(out: dict) -> dict[str, float]:
     return targets
 
 
+def markdown(out: dict) -> str:
+    """The benchmark's two tables (figures, and the targets) from its JSON: docs/results/bench.md."""
+    kin = out["kinematic"]
+    b1 = out["kinematic_batch1"]
+    load = ", ".join(f"{x:.1f}" for x in out["machine"].get("load_average", []))
+
+    def rates(rows, key):
+        return " / ".join(f"{r[key]:.0f}" for r in rows)
+
+    def sizes(rows):
+        return " / ".join(f"{r['nodes']:.0e}".replace("+0", "") for r in rows)
+
+    lines = [
+        f"Written by `python scripts/bench.py --from-json {{json}} --markdown {{md}}` from the figures of one run "
+        f"({out['machine'].get('cores')} cores, Python {out['machine'].get('python')}, load average {load} at the "
+        "start); wall and CPU rates.",
+        "",
+        "| measurement | wall | CPU |",
+        "|---|---|---|",
+        f"| kinematic growth, default, {sizes(kin)} nodes (nodes/s) | {rates(kin, 'nodes_per_second')} "
+        f"| {rates(kin, 'nodes_per_cpu_second')} |",
+        f"| kinematic growth, batch 1, {sizes(b1)} (identical trees: "
+        f"{all(r.get('identical_to_default') for r in b1)}) | {rates(b1, 'nodes_per_second')} "
+        f"| {rates(b1, 'nodes_per_cpu_second')} |",
+        f"| marginal cost per node, {sizes(kin)} (us) | "
+        + " / ".join(f"{r['marginal_us_per_node']:.1f}" for r in kin)
+        + " | "
+        + " / ".join(f"{r['marginal_cpu_us_per_node']:.1f}" for r in kin)
+        + " |",
+        f"| pd growth, {out['pd']['nodes']} nodes, default / batch 1 (identical trees: "
+        f"{out['pd_batch1'].get('identical_to_default')}) | {rates([out['pd'], out['pd_batch1']], 'nodes_per_second')} "
+        f"| {rates([out['pd'], out['pd_batch1']], 'nodes_per_cpu_second')} |",
+        f"| physics limit, raw `mujoco.rollout`, {out['physics']['threads']} threads (extensions/s) "
+        f"| {out['physics']['extensions_per_second']:.0f} | {out['physics']['extensions_per_cpu_second']:.0f} |",
+    ]
+    if "ompl_geometric" in out:
+        geo = out["ompl_geometric"]
+        lines += [
+            f"| OMPL geometric RRT to {sizes(geo)} nodes | {rates(geo, 'nodes_per_second')} "
+            f"| {rates(geo, 'nodes_per_cpu_second')} |",
+            f"| OMPL control::RRT to {out['ompl_control']['nodes']} nodes | "
+            f"{out['ompl_control']['nodes_per_second']:.0f} | {out['ompl_control']['nodes_per_cpu_second']:.0f} |",
+        ]
+    lines += [
+        f"| FPE, {out['fpe']['samples']} samples: ms per iteration / one plain fit | "
+        f"{out['fpe']['seconds_per_iteration'] * 1e3:.1f} / {out['fpe']['plain_fit_seconds'] * 1e3:.1f} | |",
+    ]
+    if "reproduction" in out:
+        rep = out["reproduction"]
+        lines.append(
+            f"| `{rep['command']}` (wall s; its table as committed: {rep['table_matches_committed']}) "
+            f"| {rep['seconds']:.1f} | |"
+        )
+    lines += [f"| peak memory, {out['memory']['nodes'] - 1:.0e}-node tree |".replace("e+0", "e")
+        + f" {out['memory']['peak_mb']:.1f} MB | |", ""]
+    lines += ["| target | measured |", "|---|---:|"]
+    lines += [f"| {name.strip()} | {value:.2f} |" for name, value in out["targets"].items()]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes: a fast check of the script")
     parser.add_argument("--skip-reproduction", action="store_true", help="skip the reproduction (30 runs)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
+    parser.add_argument("--markdown", type=Path, default=None, help="also write the tables (markdown) here")
+    parser.add_argument(
+        "--from-json", type=Path, default=None, help="measure nothing: write --markdown from an earlier run's JSON"
+    )
     args = parser.parse_args(argv)
+    if args.from_json:
+        out = json.loads(args.from_json.read_text())
+        if args.markdown:
+            text = markdown(out).replace("{json}", str(args.from_json)).replace("{md}", str(args.markdown))
+            args.markdown.write_text(text)
+        return 0
     sizes = [1000, 10000] if args.quick else [1000, 10_000, 100_000, 1_000_000]
     pd_nodes = 2000 if args.quick else 15000
     out: dict = {
@@ -437,6 +508,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"   {name}: {value:.2f}")
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
+    if args.markdown:
+        json_name = str(args.json) if args.json else "bench.json"
+        args.markdown.write_text(markdown(out).replace("{json}", json_name).replace("{md}", str(args.markdown)))
     return 0
 
 
