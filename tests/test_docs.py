@@ -22,14 +22,24 @@ change freely) and treats it by its language tag:
   - ``python scripts/NAME.py ...`` (the benchmarks, minutes each): the script must exist and
     every ``--option`` given must appear in its ``--help``; not run.
   - environment set-up, not run: ``python3 -m venv``, ``pip install`` (the extras named,
-    ``".[dev,ray]"``, must exist in pyproject.toml) and ``pytest`` (this is it).
+    ``".[dev,ray]"``, must exist in pyproject.toml), ``pytest`` (this is it) and
+    ``sphinx-build`` (CI builds the docs).
   - anything else fails: teach the runner, or opt the block out.
 
 - ``text`` (or ``markdown``, ``json``, ``toml``: data, not commands): not run.
+- a MyST directive (``{include}``, ``{toctree}``, ``{eval-rst}``, ...: the docs build reads
+  them): not run, but an ``{include}`` must name a file that exists and whose text holds the
+  ``:start-after:`` and ``:end-before:`` strings it gives, so a page cannot include a table
+  that is gone.
 
 A block is opted out by an HTML comment on the line before its fence,
 ``<!-- docs-test: skip REASON -->`` (invisible on GitHub, visible in the source; keep them
-few). A fence without a language tag fails the test: tag it (``text`` if it is no code).
+few). ``<!-- docs-test: needs MODULE -->`` runs the block only where MODULE can be imported
+(a module that is being written; ``test_the_modules_the_docs_need_exist`` reports it skipped
+until then). A fence without a language tag fails the test: tag it (``text`` if it is no code).
+
+The README's results table must be what ``scripts/run_tables.py`` renders from
+docs/results/runs.json, and ``.ci/run`` must run the README's test command verbatim.
 
 Inline code spans of the prose that are concrete command lines, ``rrtpi-mj`` or
 ``python scripts/...`` with at least one ``--option`` and no synopsis syntax (``[``, ``]``,
@@ -40,6 +50,7 @@ Inline code spans of the prose that are concrete command lines, ``rrtpi-mj`` or
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import shlex
@@ -54,10 +65,19 @@ import pytest
 from rrtpi_mj import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCUMENTS = [p for p in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))] if p.is_file()]
+#: the docs build's output and generated stubs are not documents
+BUILT = ("_build", "_autosummary")
+DOCUMENTS = [
+    p
+    for p in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    if p.is_file() and not any(part in BUILT for part in p.relative_to(ROOT).parts)
+]
 SHELL = {"bash", "sh", "shell", "console"}
 DATA = {"text", "markdown", "md", "json", "toml"}
 SKIP = re.compile(r"<!--\s*docs-test:\s*skip\b\s*(?P<reason>.*?)\s*-->")
+NEEDS = re.compile(r"<!--\s*docs-test:\s*needs\s+(?P<module>[\w.]+)\s*-->")
+#: a MyST directive's fence: ```{name} argument
+DIRECTIVE = re.compile(r"^\{(?P<name>[\w-]+)\}$")
 FENCE = re.compile(r"^ {0,3}(?P<fence>`{3,}|~{3,})\s*(?P<info>[^`]*)$")
 #: the thin scripts: the rrtpi-mj command each one is
 THIN_SCRIPTS = {"run_point_mass_puddle.py": ["run", "puddle"], "run_reacher.py": ["run", "reacher"]}
@@ -90,6 +110,8 @@ class Block:
     lang: str
     text: str
     skip: str | None
+    needs: str | None = None  # a module the block needs (docs-test: needs MODULE)
+    argument: str = ""  # the rest of the fence's info string (a directive's argument)
 
     @property
     def where(self) -> str:
@@ -115,10 +137,14 @@ def blocks(doc: Path) -> list[Block]:
             j += 1
         before = next((lines[k] for k in range(i - 1, -1, -1) if lines[k].strip()), "")
         skip = SKIP.search(before)
+        needs = NEEDS.search(before)
         info = match["info"].strip()
         lang = info.split()[0].lower() if info else ""
+        argument = info.split(maxsplit=1)[1] if len(info.split()) > 1 else ""
         reason = (skip["reason"] or "no reason given") if skip else None
-        found.append(Block(doc, i + 1, lang, "\n".join(lines[i + 1 : j]), reason))
+        found.append(
+            Block(doc, i + 1, lang, "\n".join(lines[i + 1 : j]), reason, needs["module"] if needs else None, argument)
+        )
         i = j + 1
     return found
 
@@ -176,7 +202,7 @@ def classify(tokens: list[str], where: str) -> Command:
     prog, rest = Path(tokens[0]).name, tokens[1:]
     if prog == "rrtpi-mj":
         return Command(where, "cli", tuple(rest))
-    if prog in ("pip", "pip3") or prog == "pytest":
+    if prog in ("pip", "pip3", "pytest", "sphinx-build"):
         return Command(where, "setup", tuple(tokens))
     if re.fullmatch(r"python[0-9.]*", prog) and rest:
         if rest[:2] == ["-m", "rrtpi_mj"]:
@@ -192,6 +218,49 @@ def classify(tokens: list[str], where: str) -> Command:
         f"{where}: the docs runner does not know the command {shlex.join(tokens)!r}: teach tests/test_docs.py, "
         "or put <!-- docs-test: skip REASON --> before the block"
     )
+
+
+def directive_options(block: Block) -> dict[str, str]:
+    """A MyST directive's ``:name: value`` option lines."""
+    options = {}
+    for line in block.text.splitlines():
+        match = re.match(r"^:(?P<name>[\w-]+):\s*(?P<value>.*)$", line.strip())
+        if not match:
+            break
+        options[match["name"]] = match["value"]
+    return options
+
+
+def check_directive(block: Block) -> None:
+    """An ``{include}`` names a file that exists, holding the start-after/end-before text it gives."""
+    match = DIRECTIVE.match(block.lang)
+    assert match, f"{block.where}: {block.lang!r} is no MyST directive"
+    if match["name"] != "include":
+        return
+    assert block.argument, f"{block.where}: an {{include}} without a file"
+    path = (block.doc.parent / block.argument).resolve()
+    assert path.is_file(), f"{block.where}: {{include}} {block.argument}: no such file"
+    text = path.read_text()
+    options = directive_options(block)
+    for option in ("start-after", "end-before"):
+        if option in options:
+            assert options[option] in text, (
+                f"{block.where}: {{include}} {block.argument}: its text has no {options[option]!r} ({option})"
+            )
+    if "start-after" in options and "end-before" in options:
+        after = text.index(options["start-after"]) + len(options["start-after"])
+        assert options["end-before"] in text[after:], (
+            f"{block.where}: {{include}} {block.argument}: {options['end-before']!r} is not after "
+            f"{options['start-after']!r}"
+        )
+
+
+def importable(module: str) -> bool:
+    """Whether ``module`` can be imported here (its parents found too)."""
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
 
 
 PLACEHOLDER = re.compile(r"^[A-Z][A-Z0-9_]*(\.[a-z0-9]+)?$")
@@ -311,6 +380,12 @@ def _has_code(doc: Path) -> bool:
 
 #: the documents with code to run (docs/results/*.md are tables)
 RUNNABLE = [d for d in DOCUMENTS if _has_code(d)]
+#: a document that runs the reacher is slow: each run computes its certified optimum (5-10 s)
+ARM_RUN = re.compile(r"rrtpi-mj\s+(run\s+reacher|reproduce\s.*--robot\s+reacher)")
+
+
+def _slow(doc: Path) -> bool:
+    return any(b.skip is None and b.lang in SHELL and ARM_RUN.search(b.text) for b in blocks(doc))
 
 
 def test_the_documents_are_found():
@@ -323,6 +398,9 @@ def test_every_block_is_tagged_and_every_command_known(doc):
     for block in blocks(doc):
         assert block.lang, f"{block.where}: a fenced block without a language: tag it (```text if it is no code)"
         if block.skip is not None:
+            continue
+        if DIRECTIVE.match(block.lang):
+            check_directive(block)
             continue
         assert block.lang in SHELL | DATA | {"python"}, f"{block.where}: unknown block language {block.lang!r}"
         if block.lang in SHELL:
@@ -343,7 +421,10 @@ def test_every_command_line_parses(doc, capsys):
         {"cli": lambda c: check_parses(c, capsys), "script": check_script, "setup": check_setup}[command.kind](command)
 
 
-@pytest.mark.parametrize("doc", RUNNABLE, ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize(
+    "doc",
+    [pytest.param(d, marks=[pytest.mark.slow] if _slow(d) else [], id=str(d.relative_to(ROOT))) for d in RUNNABLE],
+)
 def test_the_document_runs_in_order(doc, tmp_path, monkeypatch, capsys):
     """Each document's Python blocks and rrtpi-mj commands, in order, in a fresh directory."""
     runnable = [b for b in blocks(doc) if b.skip is None and b.lang in SHELL | {"python"}]
@@ -352,6 +433,8 @@ def test_the_document_runs_in_order(doc, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
     namespace: dict[str, object] = {"__name__": "__docs__"}
     for block in runnable:
+        if block.needs is not None and not importable(block.needs):
+            continue  # reported by test_the_modules_the_docs_need_exist
         if block.lang == "python":
             try:
                 exec(compile(shrink_python(block.text), block.where, "exec"), namespace)  # noqa: S102 - the docs' code
@@ -370,6 +453,79 @@ def test_the_document_runs_in_order(doc, tmp_path, monkeypatch, capsys):
             assert code == 0, (
                 f"{command.where}: `rrtpi-mj {shlex.join(argv)}` exited with {code}:\n{captured.err[-3000:]}"
             )
+
+
+def test_the_modules_the_docs_need_exist():
+    """A block marked ``docs-test: needs MODULE`` runs only where MODULE exists: say so until it does."""
+    needed = sorted({(b.needs, b.where) for d in DOCUMENTS for b in blocks(d) if b.needs and b.skip is None})
+    missing = [f"{where} needs {module}" for module, where in needed if not importable(module)]
+    if missing:
+        pytest.skip("not run, the module is not there yet: " + "; ".join(missing))
+
+
+def _run_tables():
+    spec = importlib.util.spec_from_file_location("run_tables", ROOT / "scripts" / "run_tables.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_readme_table_is_the_one_the_script_renders():
+    """The README's results table is what ``scripts/run_tables.py`` renders from docs/results/runs.json."""
+    import json
+
+    tables = _run_tables()
+    data = json.loads((ROOT / "docs" / "results" / "runs.json").read_text())
+    rendered = tables.readme_table(data)
+    assert tables.readme_section((ROOT / "README.md").read_text()) == rendered, (
+        "README.md's results table differs from what scripts/run_tables.py renders from docs/results/runs.json: "
+        "run `python scripts/run_tables.py --readme README.md` (do not edit the table by hand)"
+    )
+    # the table shows the runs' figures, not something else: each row's plan length is in runs.json
+    for command in tables.README_RUNS:
+        record = next(r for r in data["runs"].values() if r["command"] == command)
+        row = next(line for line in rendered.splitlines() if f"`{command}`" in line)
+        assert f"{record['plan']['length']:#.4g}" in row
+
+
+def test_the_docs_pages_show_the_scripts_tables(tmp_path):
+    """docs/results/runs.md is what the script writes from runs.json (so the pages include no stale table)."""
+    import json
+
+    tables = _run_tables()
+    data = json.loads((ROOT / "docs" / "results" / "runs.json").read_text())
+    assert (ROOT / "docs" / "results" / "runs.md").read_text() == tables.render_runs(data), (
+        "docs/results/runs.md is stale: run `python scripts/run_tables.py --out docs/results/runs.md`"
+    )
+
+
+def test_ci_runs_the_readme_test_command_verbatim():
+    """``.ci/run``'s first command is the README's test command, character for character."""
+    readme = blocks(ROOT / "README.md")
+    (test_command,) = [b.text.strip() for b in readme if b.lang == "bash" and "pytest" in b.text]
+    lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    commands_run = [line for line in lines if line and not line.startswith(("#", "set ", "cd ", "export "))]
+    assert commands_run and commands_run[0] == test_command, (
+        f".ci/run must run the README's test command first and verbatim: {test_command!r}"
+    )
+
+
+def test_an_include_must_name_what_exists(tmp_path):
+    (tmp_path / "table.md").write_text("<!-- a -->\n| x |\n|---|\n<!-- end a -->\n")
+    doc = tmp_path / "page.md"
+    doc.write_text(
+        "```{include} table.md\n:start-after: <!-- a -->\n:end-before: <!-- end a -->\n```\n\n"
+        "```{include} gone.md\n```\n\n"
+        "```{include} table.md\n:start-after: <!-- b -->\n```\n\n"
+        "```{toctree}\nanything\n```\n"
+    )
+    good, gone, marker, toctree = blocks(doc)
+    check_directive(good)
+    check_directive(toctree)
+    with pytest.raises(AssertionError, match="gone.md: no such file"):
+        check_directive(gone)
+    with pytest.raises(AssertionError, match="has no '<!-- b -->'"):
+        check_directive(marker)
 
 
 DRIFTED = """# A document
