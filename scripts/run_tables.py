@@ -192,6 +192,8 @@ def readme_table(data: dict) -> str:
             f"| {run_cell(r)} | {path_cell(r['best_paths'].get('goal-value'), goal)} "
             f"| {path_cell(r.get('plan'), goal)} | {policy_cell(r)} | {r['seconds']:.0f} + {plan_seconds:.0f} |"
         )
+    dates = sorted({by_command[c]["measured"] for c in README_RUNS})
+    lines += ["", f"Measured on {', '.join(dates)}, one run at a time on a shared 2-core machine (seconds are rough)."]
     return "\n".join(lines)
 
 
