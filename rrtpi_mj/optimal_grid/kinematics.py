@@ -88,7 +88,7 @@ class Kinematics:
         return np.stack([perp(e1 + e2), perp(e2)], axis=-1)
 
     def curvature(self, d: np.ndarray) -> np.ndarray:
-        """(...) a bound on |d^2/dt^2 f(q + t d)| for displacements d (..., 2), at any q."""
+        """(...) a bound on ``|d^2/dt^2 f(q + t d)|`` for displacements d (..., 2), at any q."""
         if self.identity:
             return np.zeros(d.shape[:-1])
         return self.l1 * d[..., 0] ** 2 + self.l2 * (d[..., 0] + d[..., 1]) ** 2
@@ -110,8 +110,9 @@ class Link:
     A chain link is the set of points ``p(q, s) = base + R(q1) u(s) + R(q1 + q2) v(s)``, s in
     [0, 1], with u and v affine in s (given at s = 0 and s = 1): the arm's capsule axis has
     v = 0, the hand's u = the first link, the finger is a point (u, v constant). For every
-    fixed s this is a two-link map, so ``|d^2/dt^2 p(q + t d, s)| <= |u(s)| d1^2 +
-    |v(s)| (d1 + d2)^2``, and the largest over s is at s = 0 or 1 (|u(s)|, |v(s)| are convex).
+    fixed s this is a two-link map, so
+    ``|d^2/dt^2 p(q + t d, s)| <= |u(s)| d1^2 + |v(s)| (d1 + d2)^2``, and the largest over s is
+    at s = 0 or 1 (``|u(s)|`` and ``|v(s)|`` are convex).
     The robot's own workspace point (``tip``) is a point link too, evaluated by ``kin``.
     """
 
@@ -126,7 +127,7 @@ class Link:
             self.unit = kin.l1 + 2 * kin.l2
             self.lipschitz = kin.lipschitz
         else:
-            #: M(d) <= unit |d|^2, and |J| <= lipschitz
+            #: ``M(d) <= unit |d|^2``, and ``|J| <= lipschitz``
             self.unit = float(np.max(nu + 2 * nv))
             self.lipschitz = float(np.max(np.hypot(nu + nv, nv)))
 
@@ -153,7 +154,7 @@ class Link:
         return np.stack([perp(e1 + e2), perp(e2)], axis=-1)
 
     def curvature(self, d: np.ndarray) -> np.ndarray:
-        """(...) a bound on |d^2/dt^2 p(q + t d, s)| over all q and s, for displacements d (..., 2)."""
+        """(...) a bound on ``|d^2/dt^2 p(q + t d, s)|`` over all q and s, for displacements d (..., 2)."""
         if self.kin is not None:
             return self.kin.curvature(d)
         out = np.zeros(d.shape[:-1])
