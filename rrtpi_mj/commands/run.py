@@ -11,10 +11,16 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.rrtpi import DEFAULT_BEST
+
+if TYPE_CHECKING:
+    from rrtpi_mj.domains.robot import Robot
+    from rrtpi_mj.plan import Plan
+    from rrtpi_mj.policy import Rollout
+    from rrtpi_mj.rrtpi import Result
 
 __all__ = [
     "RANDOM_START_CELLS",
@@ -166,10 +172,10 @@ class RunOutcome:
     directory: Path
     spec: RobotSpec
     options: RunOptions
-    robot: Any
-    result: Any
-    rollout: Any
-    plan: Any
+    robot: Robot
+    result: Result
+    rollout: Rollout
+    plan: Plan
     optimum: float | None
     policy: dict[str, Any] | None
     wall_seconds: float
@@ -506,9 +512,9 @@ def report(outcome: RunOutcome, stream: TextIO) -> None:
     the plan and the closed-loop policy, with units and the ratio to the optimum."""
     world, result, rollout, plan = outcome.robot, outcome.result, outcome.rollout, outcome.plan
     spec, options, optimum, policy = outcome.spec, outcome.options, outcome.optimum, outcome.policy
-    unit = getattr(world, "state_unit", "")
-    joint = " in joint space" if getattr(world, "workspace_names", ()) else ""
-    controller = getattr(world, "controller_name", spec.options.get("controller", ""))
+    unit = world.state_unit
+    joint = " in joint space" if world.workspace_names else ""
+    controller = world.controller_name
 
     def say(line: str) -> None:
         print(line, file=stream)
@@ -539,7 +545,7 @@ def report(outcome: RunOutcome, stream: TextIO) -> None:
 
         tip = world.workspace(result.best_path())
         tip_length = float(np.linalg.norm(np.diff(tip, axis=0), axis=1).sum())
-        say(f"  its fingertip moves {_sig(tip_length)} {getattr(world, 'workspace_unit', '')} (straight between nodes)")
+        say(f"  its fingertip moves {_sig(tip_length)} {world.workspace_unit} (straight between nodes)")
     if plan is not None:
         say(
             f"plan (the tree path shortened by the {controller} controller's own motions): length "
