@@ -5,8 +5,7 @@ mean regressor (the paper's regression tree, kNN, forests) averages the targets 
 transitions that start near s, so FPE evaluates the tree's own policy: from a node, follow a
 random branch. Most branches of an RRST never reach the goal, so that value sits at the
 worst return -1 / (1 - gamma) over most of the world and has no slope a greedy policy can
-follow (measured: V(start) = -50.00 at gamma 0.98 with kNN means, -49.95 with the regression
-tree; docs/results/policy.md).
+follow (docs/plans-and-policy.md, "A V that steers", gives the measured values).
 
 This regressor takes the best of them instead. Its prediction at x is::
 

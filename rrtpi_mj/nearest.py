@@ -7,15 +7,11 @@ When the buffer fills it becomes a level, and a level is merged into the one bef
 that one is less than ``growth`` times its size. So there are at most about
 ``log_growth(n / buffer_size) + 1`` levels, each point is rebuilt about
 ``growth / 2 * log_growth(n / buffer_size)`` times in all, and a query costs a few k-d tree
-descents plus the buffer: nearly flat as n grows. growth 4 (the default) was the fastest
-measured for tree growth (kinematic, 1e5 nodes, batch 256: 83k nodes/s, against 65k with 32,
-whose levels are rebuilt 16 times each; scripts/bench.py). A small query scans the buffer by
-brute force; a large one (more than 8192 query-point pairs, as ConstructRRST's rounds ask)
-searches it through a k-d tree built for it and kept until the buffer changes. That makes a
-large buffer cheap, and a large buffer means fewer levels and fewer rebuilds: with 4096 (the
-default) instead of 256, queries of 512 points plus their insertion cost 5.8 instead of 8.8 us
-per point at 1e6 points and 3.1 instead of 3.2 at 1e4 (CPU time, one thread, measured on a
-shared 2-core machine; scripts/bench_nearest.py measures the same in wall time).
+descents plus the buffer: nearly flat as n grows. A small query scans the buffer by brute
+force; a large one (more than 8192 query-point pairs, as ConstructRRST's rounds ask) searches
+it through a k-d tree built for it and kept until the buffer changes, so a large buffer is
+cheap, and a large buffer means fewer levels and fewer rebuilds. The defaults (growth 4, a
+buffer of 4096) are the fastest measured (docs/performance.md, "The nearest-node index").
 
 Wrapped coordinates (angles) are handled exactly by also querying each point shifted by
 plus and minus the period on every wrapped axis.
