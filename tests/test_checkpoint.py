@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import small_world
+from worlds import small_world
 
 from rrtpi_mj import RRTPI
 from rrtpi_mj.checkpoint import (

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import small_world
+from worlds import small_world
 
 from rrtpi_mj import RRTPI
 from rrtpi_mj.domains import Box, PuddleWorld, Reacher

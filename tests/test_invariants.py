@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import small_world
+from worlds import small_world
 
 from rrtpi_mj.domains import Reacher, Terminal
 from rrtpi_mj.domains.free import FreeSpace

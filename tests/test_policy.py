@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import small_world
+from worlds import small_world
 
 from rrtpi_mj import RRTPI
 from rrtpi_mj.domains import Box, PuddleWorld, Terminal

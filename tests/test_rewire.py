@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import small_world
-from test_rrst import check_invariants, grow
+from trees import check_invariants, grow
+from worlds import small_world
 
 from rrtpi_mj import RRTPI
 from rrtpi_mj.domains import PuddleWorld, Reacher, Terminal

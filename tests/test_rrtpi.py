@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import small_world
 from sklearn.ensemble import ExtraTreesRegressor
 from sklearn.neighbors import KNeighborsRegressor
+from worlds import small_world
 
 from rrtpi_mj import RRTPI, ConfigurationError
 from rrtpi_mj.domains import Terminal

@@ -8,7 +8,7 @@ import imageio.v3 as iio
 import mujoco
 import numpy as np
 import pytest
-from conftest import small_world
+from worlds import small_world
 
 from rrtpi_mj import RRTPI, cli
 from rrtpi_mj.domains import Disc, PuddleWorld, Reacher, Terminal
