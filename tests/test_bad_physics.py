@@ -11,6 +11,9 @@ from rrtpi_mj.controllers.pd import PDController
 from rrtpi_mj.domains import Box, PuddleWorld, Terminal
 from rrtpi_mj.domains.base import StateSpace
 
+# MuJoCo appends each of these warnings to MUJOCO_LOG.TXT in the working directory: keep it in tmp_path.
+pytestmark = pytest.mark.usefixtures("mujoco_log_in_tmp")
+
 # A point mass on two slide joints with position servos, and a wall across x = 50 whose
 # contact is a direct stiffness of 1e13 N/m: any touch accelerates the mass past MuJoCo's
 # 1e10 limit, which warns ("Nan, Inf or huge value in QACC") and resets the simulation.
