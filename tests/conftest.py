@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -18,6 +20,37 @@ MUJOCO_LOG = "MUJOCO_LOG.TXT"
 def controller(request: pytest.FixtureRequest) -> str:
     """Each puddle-world controller in turn."""
     return request.param
+
+
+#: the parts of a robot's ``config()`` that an arm's optimum depends on (its geometry, not its controller or MDP)
+_GEOMETRY = ("type", "model", "bounds", "wrap", "start", "goal", "hazards", "obstacles", "target", "target_radius",
+             "terminals")
+_ARM_OPTIMA: dict[tuple, object] = {}
+
+
+@pytest.fixture(scope="module")
+def cached_arm_optima() -> Iterator[dict[tuple, object]]:
+    """Compute each arm's lattice optimum (``grid_optimal_path``, about 5-10 s for the reacher) once per session.
+
+    For a module whose command-line runs each print the optimum of the same robot (the pd and mink reachers share
+    their geometry). The cache key is the robot's geometry from ``config()``, the lattice and ``links``, so a run
+    that asked for another robot, lattice or hazard test still computes its own. Returns the cache.
+    """
+    import rrtpi_mj.optimal_grid as grid
+
+    compute = grid.grid_optimal_path
+
+    def cached(robot, cells=grid.DEFAULT_CELLS, *, links=True):
+        config = robot.config()
+        geometry = json.dumps({k: config.get(k) for k in _GEOMETRY}, sort_keys=True, default=repr)
+        key = (geometry, json.dumps(cells if isinstance(cells, int) else list(cells)), bool(links))
+        if key not in _ARM_OPTIMA:
+            _ARM_OPTIMA[key] = compute(robot, cells, links=links)
+        return _ARM_OPTIMA[key]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(grid, "grid_optimal_path", cached)
+        yield _ARM_OPTIMA
 
 
 @pytest.fixture

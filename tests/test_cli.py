@@ -19,6 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"
 TINY = ["--samples", "60", "--iterations", "2", "--particles", "500", "--quiet"]
 
+# The reacher runs below print the optimum of the same easy preset: compute it once (see conftest).
+pytestmark = pytest.mark.usefixtures("cached_arm_optima")
+
 
 def read_path(out: Path) -> np.ndarray:
     with open(out / "best_path.csv") as fh:
@@ -142,6 +145,7 @@ def test_help_explains_every_option(capsys):
     assert "run" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_reacher_script_in_subprocess(tmp_path):
     out = tmp_path / "arm"
     argv = [sys.executable, str(ROOT / "scripts" / "run_reacher.py"), "--out", str(out), "--no-figures", *TINY]
@@ -175,6 +179,7 @@ def test_script_and_console_entry_in_subprocess(tmp_path):
     assert proc.returncode == 0 and "--controller" in proc.stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["pd", "mink"])
 def test_run_reacher_writes_everything(tmp_path, controller, capsys):
     out = tmp_path / "arm"
@@ -253,6 +258,7 @@ def test_help_lists_only_the_robots_controllers(capsys):
             assert f"{other}:" not in text and f"{other}," not in text, (name, other)
 
 
+@pytest.mark.slow
 def test_compare_refuses_another_robots_controller_and_runs_the_reacher(tmp_path, capsys):
     assert cli.main(["compare", "--controller", "mink", "--out", str(tmp_path / "c")]) == 2
     err = capsys.readouterr().err
@@ -351,7 +357,8 @@ def test_the_examples_are_valid_layouts(tmp_path):
         robot = layout.get("robot") or ("reacher" if "reacher" in file.stem else "puddle")
         assert robot in ROBOTS
         world = robot_from_layout(robot_class(robot), layout, where=str(file))
-        assert optimal_path(world).length > 0  # a goal the start can reach
+        # a goal the start can reach: a certified feasible path (64 cells resolve these wide passages)
+        assert optimal_path(world, cells=64).length > 0
 
 
 def test_a_toml_layout_equals_its_json(tmp_path):

@@ -143,6 +143,7 @@ OPTIMA = {"easy": (2.27597, 2.27732), "hard": (2.75084, 2.75163)}
 LINK_OPTIMA = {"easy": (2.43848, 2.43927), "hard": (2.93091, 2.93169)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("links", [False, True], ids=["fingertip", "links"])
 def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice(links, brackets):
     for preset, (low, high) in (LINK_OPTIMA if links else OPTIMA).items():
@@ -160,16 +161,22 @@ def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice(lin
         assert max(coarse.lower_bound, fine.lower_bound) <= min(coarse.length, fine.length) + SLACK
 
 
-def test_a_pair_of_cells_and_the_dispatch(monkeypatch):
+@pytest.mark.slow
+def test_a_pair_of_cells():
     arm = Reacher.preset("hard")
     for links, optima in ((False, OPTIMA), (True, LINK_OPTIMA)):
         best = optimal_path(arm, cells=(96, 86), links=links)
         assert isinstance(best, OptimalPath)
         low, high = optima["hard"]
         assert best.lower_bound <= high + SLACK and low <= best.length + SLACK
+
+
+def test_the_dispatch(monkeypatch):
     # optimal_path sends a robot with a workspace map to grid_optimal_path at DEFAULT_CELLS, every link
     import rrtpi_mj.optimal_grid as grid
 
+    arm = Reacher.preset("hard")
+    best = object()
     calls = []
     def fake(robot, cells, links):
         calls.append((robot, cells, links))
@@ -492,7 +499,11 @@ def test_the_bracket_holds_the_lattice_optimum(brackets, preset):
 
 #: other region kinds across the hand's sweep (a box, a capsule), with the lattice truth
 @pytest.mark.parametrize(
-    "obstacle", [Box((0.02, 0.15), (0.10, 0.22)), Capsule((0.02, 0.17), (0.10, 0.20), 0.03)], ids=["box", "capsule"]
+    "obstacle",
+    [
+        pytest.param(Box((0.02, 0.15), (0.10, 0.22)), id="box", marks=pytest.mark.slow),
+        pytest.param(Capsule((0.02, 0.17), (0.10, 0.20), 0.03), id="capsule"),
+    ],
 )
 def test_boxes_and_capsules_against_the_lattice(obstacle):
     arm = Reacher(start=(0.0, 0.5), target=(-0.15, 0.10), target_radius=0.05, obstacles=[obstacle])

@@ -179,6 +179,7 @@ def goal_path(world, tree):
     return world.space.path_length(tree.states[tree.path(node)]) if tree.terminal[node] == Terminal.GOAL else np.nan
 
 
+@pytest.mark.slow
 def test_rrst_star_paths_approach_the_optimum_as_the_tree_grows():
     # The paper preset with step 4, so that small trees are dense relative to the radius
     # (min(r(n), step)); scripts/rrst_star.py measures the paper's step 1 up to 1e5 nodes.
