@@ -14,6 +14,7 @@ from worlds import CONTROLLERS  # noqa: E402
 
 #: The file MuJoCo appends every warning and error to, in the current working directory.
 MUJOCO_LOG = "MUJOCO_LOG.TXT"
+_SESSION_LOGS = pytest.StashKey[dict]()
 
 
 @pytest.fixture(params=CONTROLLERS)
@@ -92,3 +93,22 @@ def _no_mujoco_log_left(request: pytest.FixtureRequest, _watched_logs: list[Path
                 "run the test in a temporary directory with the mujoco_log_in_tmp fixture, or fix the warning",
                 pytrace=False,
             )
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Note any MUJOCO_LOG.TXT already in the starting directory or the repository root (a developer's own)."""
+    session.stash[_SESSION_LOGS] = {
+        path: _log_stamp(path) for path in {Path.cwd() / MUJOCO_LOG, Path(session.config.rootpath) / MUJOCO_LOG}
+    }
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Fail the run if MUJOCO_LOG.TXT appeared or grew there outside any test (a fixture, a hook, a subprocess)."""
+    written = [str(path) for path, stamp in session.stash.get(_SESSION_LOGS, {}).items() if _log_stamp(path) != stamp]
+    if written:
+        session.config.get_terminal_writer().line(
+            f"\nERROR: the test session made MuJoCo write {', '.join(written)}: a MuJoCo warning or error outside a "
+            "test's tmp_path (see the file; use the mujoco_log_in_tmp fixture)",
+            red=True,
+        )
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
