@@ -322,7 +322,6 @@ def load_soak():
     return module
 
 
-@pytest.mark.slow
 def test_soak_core_two_seeds_per_robot_and_controller():
     soak = load_soak()
     report = soak.soak(2, 60, 1, workers=2)

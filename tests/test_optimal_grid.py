@@ -161,7 +161,6 @@ def test_reacher_presets_are_feasible_and_the_bound_shrinks_with_the_lattice(lin
         assert max(coarse.lower_bound, fine.lower_bound) <= min(coarse.length, fine.length) + SLACK
 
 
-@pytest.mark.slow
 def test_a_pair_of_cells():
     arm = Reacher.preset("hard")
     for links, optima in ((False, OPTIMA), (True, LINK_OPTIMA)):

@@ -120,7 +120,6 @@ def test_force_over_a_finished_run_replaces_only_what_it_wrote(finished, capsys)
     assert not (finished.parent / f".{finished.name}.replaced").exists()
 
 
-@pytest.mark.slow
 def test_force_that_fails_before_its_first_iteration_puts_everything_back(finished, capsys):
     before = snapshot(finished)
     # 3 of the paper's unjittered particles cannot feed 300 samples: the replacement fails in its first iteration.
