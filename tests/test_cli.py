@@ -287,6 +287,7 @@ def test_the_scripts_usage_names_the_script():
         assert "rrtpi-mj run" not in done.stdout
 
 
+@pytest.mark.slow
 def test_the_reacher_report_has_units_and_4_significant_digits(tmp_path, capsys):
     from rrtpi_mj.domains import Reacher
     from rrtpi_mj.optimal import optimal_path

@@ -472,6 +472,7 @@ def test_exact_segment_distances_against_dense_sampling():
         np.testing.assert_allclose(shape.hull_distance(quads), truth, atol=1e-12)
 
 
+@pytest.mark.slow  # the brackets fixture: 4 lattice optima at 256 cells, about 14 s
 @pytest.mark.parametrize("preset", ["easy", "hard"])
 def test_the_link_aware_optimum_is_link_free_and_longer(brackets, preset):
     arm, links, tip = brackets[preset]
@@ -485,6 +486,7 @@ def test_the_link_aware_optimum_is_link_free_and_longer(brackets, preset):
     assert tip.length < links.lower_bound
 
 
+@pytest.mark.slow  # the brackets fixture: 4 lattice optima at 256 cells, about 14 s
 @pytest.mark.parametrize("preset", ["easy", "hard"])
 def test_the_bracket_holds_the_lattice_optimum(brackets, preset):
     """(d) The pulled lattice route is feasible up to its sampling, so no shorter than the lower
