@@ -142,7 +142,12 @@ class GreedyPolicy:
         Raises:
             ConfigurationError: the observation is not d finite numbers.
         """
-        state = self._check_start(observation)
+        try:
+            state = self._check_start(observation)
+        except ConfigurationError:
+            raise ConfigurationError(
+                f"observation must be {self.domain.space.dim} finite numbers (a planning state), got {observation!r}"
+            ) from None
         _, _, _, targets, moved = self._step_many(state[None], self.rng)
         return targets[0].copy() if moved[0] else state.copy()
 

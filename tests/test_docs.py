@@ -425,8 +425,10 @@ def test_every_command_line_parses(doc, capsys):
     "doc",
     [pytest.param(d, marks=[pytest.mark.slow] if _slow(d) else [], id=str(d.relative_to(ROOT))) for d in RUNNABLE],
 )
+@pytest.mark.usefixtures("cached_arm_optima")
 def test_the_document_runs_in_order(doc, tmp_path, monkeypatch, capsys):
-    """Each document's Python blocks and rrtpi-mj commands, in order, in a fresh directory."""
+    """Each document's Python blocks and rrtpi-mj commands, in order, in a fresh directory (an arm's
+    certified optimum computed once per geometry: conftest's ``cached_arm_optima``)."""
     runnable = [b for b in blocks(doc) if b.skip is None and b.lang in SHELL | {"python"}]
     (tmp_path / "examples").symlink_to(ROOT / "examples", target_is_directory=True)
     monkeypatch.chdir(tmp_path)

@@ -4,7 +4,8 @@ Example::
 
     from rrtpi_mj.envs import make_dm_env
 
-    env = make_dm_env("rrtpi_mj/Puddle-paper-v0", controller="kinematic", seed=0)
+    env = make_dm_env("rrtpi_mj/Reacher-easy-v0", controller="pd", mdp="control", seed=0)
+    policy = result.policy()  # e.g. of an RRTPI run on the same robot
     timestep = env.reset()
     while not timestep.last():
         timestep = env.step(policy(timestep.observation))
