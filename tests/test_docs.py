@@ -34,9 +34,7 @@ change freely) and treats it by its language tag:
 
 A block is opted out by an HTML comment on the line before its fence,
 ``<!-- docs-test: skip REASON -->`` (invisible on GitHub, visible in the source; keep them
-few). ``<!-- docs-test: needs MODULE -->`` runs the block only where MODULE can be imported
-(a module that is being written; ``test_the_modules_the_docs_need_exist`` reports it skipped
-until then). A fence without a language tag fails the test: tag it (``text`` if it is no code).
+few). A fence without a language tag fails the test: tag it (``text`` if it is no code).
 
 The README's results table must be what ``scripts/run_tables.py`` renders from
 docs/results/runs.json, and ``.ci/run`` must run the README's test command verbatim.
@@ -75,7 +73,6 @@ DOCUMENTS = [
 SHELL = {"bash", "sh", "shell", "console"}
 DATA = {"text", "markdown", "md", "json", "toml"}
 SKIP = re.compile(r"<!--\s*docs-test:\s*skip\b\s*(?P<reason>.*?)\s*-->")
-NEEDS = re.compile(r"<!--\s*docs-test:\s*needs\s+(?P<module>[\w.]+)\s*-->")
 #: a MyST directive's fence: ```{name} argument
 DIRECTIVE = re.compile(r"^\{(?P<name>[\w-]+)\}$")
 FENCE = re.compile(r"^ {0,3}(?P<fence>`{3,}|~{3,})\s*(?P<info>[^`]*)$")
@@ -110,7 +107,6 @@ class Block:
     lang: str
     text: str
     skip: str | None
-    needs: str | None = None  # a module the block needs (docs-test: needs MODULE)
     argument: str = ""  # the rest of the fence's info string (a directive's argument)
 
     @property
@@ -137,13 +133,12 @@ def blocks(doc: Path) -> list[Block]:
             j += 1
         before = next((lines[k] for k in range(i - 1, -1, -1) if lines[k].strip()), "")
         skip = SKIP.search(before)
-        needs = NEEDS.search(before)
         info = match["info"].strip()
         lang = info.split()[0].lower() if info else ""
         argument = info.split(maxsplit=1)[1] if len(info.split()) > 1 else ""
         reason = (skip["reason"] or "no reason given") if skip else None
         found.append(
-            Block(doc, i + 1, lang, "\n".join(lines[i + 1 : j]), reason, needs["module"] if needs else None, argument)
+            Block(doc, i + 1, lang, "\n".join(lines[i + 1 : j]), reason, argument)
         )
         i = j + 1
     return found
@@ -253,14 +248,6 @@ def check_directive(block: Block) -> None:
             f"{block.where}: {{include}} {block.argument}: {options['end-before']!r} is not after "
             f"{options['start-after']!r}"
         )
-
-
-def importable(module: str) -> bool:
-    """Whether ``module`` can be imported here (its parents found too)."""
-    try:
-        return importlib.util.find_spec(module) is not None
-    except ModuleNotFoundError:
-        return False
 
 
 PLACEHOLDER = re.compile(r"^[A-Z][A-Z0-9_]*(\.[a-z0-9]+)?$")
@@ -435,8 +422,6 @@ def test_the_document_runs_in_order(doc, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
     namespace: dict[str, object] = {"__name__": "__docs__"}
     for block in runnable:
-        if block.needs is not None and not importable(block.needs):
-            continue  # reported by test_the_modules_the_docs_need_exist
         if block.lang == "python":
             try:
                 exec(compile(shrink_python(block.text), block.where, "exec"), namespace)  # noqa: S102 - the docs' code
@@ -455,14 +440,6 @@ def test_the_document_runs_in_order(doc, tmp_path, monkeypatch, capsys):
             assert code == 0, (
                 f"{command.where}: `rrtpi-mj {shlex.join(argv)}` exited with {code}:\n{captured.err[-3000:]}"
             )
-
-
-def test_the_modules_the_docs_need_exist():
-    """A block marked ``docs-test: needs MODULE`` runs only where MODULE exists: say so until it does."""
-    needed = sorted({(b.needs, b.where) for d in DOCUMENTS for b in blocks(d) if b.needs and b.skip is None})
-    missing = [f"{where} needs {module}" for module, where in needed if not importable(module)]
-    if missing:
-        pytest.skip("not run, the module is not there yet: " + "; ".join(missing))
 
 
 def _run_tables():
