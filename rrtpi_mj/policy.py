@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from rrtpi_mj.domains.base import Domain, StateSpace, Terminal
+from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction
+from rrtpi_mj.state_space import StateSpace
 from rrtpi_mj.validation import discount, finite_float, positive_int
 
 __all__ = ["GreedyPolicy", "PolicyEvaluation", "Rollout", "default_max_steps", "evaluate_policy", "random_starts"]

@@ -298,3 +298,17 @@ def test_control_runs_repeat_and_restore_bit_for_bit():
             np.testing.assert_array_equal(mine(nodes), theirs(nodes))
     # V of the last iteration is fitted on every tree's tuples: its envelope holds them all.
     assert len(result.values[-1].estimator.targets_) == sum(len(t) - 1 for t in result.trees)
+
+
+def test_calling_the_policy_gives_the_target_of_its_greedy_step():
+    """policy(observation) is the target of the extension it would take; V = x makes it +x."""
+    from rrtpi_mj.domains.free import FreeSpace
+
+    space = FreeSpace((0.0, 0.0), (10.0, 10.0), (5.0, 5.0), step=1.0)
+    policy = GreedyPolicy(space, lambda s: np.asarray(s)[:, 0], candidates=8, rng=0)
+    np.testing.assert_allclose(policy(np.array([5.0, 5.0])), [6.0, 5.0], atol=1e-12)
+    with pytest.raises(ConfigurationError, match="observation must be 2 finite numbers"):
+        policy(np.array([1.0, np.nan]))
+    # Candidates closer than min_move cannot move: the policy is stuck and stays where it is.
+    stuck = GreedyPolicy(space, lambda s: np.asarray(s)[:, 0], radius=1e-6, rng=0)
+    np.testing.assert_array_equal(stuck(np.array([5.0, 5.0])), [5.0, 5.0])
