@@ -60,7 +60,7 @@ import numpy as np
 from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.rrst import Tree
-from rrtpi_mj.validation import finite_float, positive_int
+from rrtpi_mj.validation import finite_float, generator, positive_int
 
 __all__ = ["Plan", "plan_path", "plan_tree"]
 
@@ -424,10 +424,7 @@ def plan_path(
         raise ConfigurationError(f"domain must be a rrtpi_mj Domain, got {type(domain).__name__}")
     space = domain.space
     dim = space.dim
-    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
-        rng = np.random.default_rng(positive_int(rng, "seed", minimum=0))
-    if not isinstance(rng, np.random.Generator):
-        raise ConfigurationError(f"rng must be a numpy Generator or a seed, got {rng!r}")
+    rng = generator(rng)
     path = _as_states(tree_path, dim, "tree_path")
     if len(path) == 0:
         raise ConfigurationError("tree_path must hold at least the start state")
@@ -681,10 +678,7 @@ def plan_tree(
     if isinstance(node, bool) or not isinstance(node, (int, np.integer)) or not 0 <= node < len(tree):
         raise ConfigurationError(f"node must be an index into the tree's {len(tree)} nodes, got {node!r}")
     starts = positive_int(starts, "starts")
-    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
-        rng = np.random.default_rng(positive_int(rng, "seed", minimum=0))
-    if not isinstance(rng, np.random.Generator):
-        raise ConfigurationError(f"rng must be a numpy Generator or a seed, got {rng!r}")
+    rng = generator(rng)
     space = domain.space
     goal_nodes = np.flatnonzero(tree.terminal == _GOAL)
     goal_states = tree.states[goal_nodes]

@@ -24,7 +24,7 @@ from rrtpi_mj.domains.base import Domain, Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import ValueFunction
 from rrtpi_mj.state_space import StateSpace
-from rrtpi_mj.validation import discount, finite_float, positive_int
+from rrtpi_mj.validation import discount, finite_float, generator, positive_int
 
 __all__ = ["GreedyPolicy", "PolicyEvaluation", "Rollout", "default_max_steps", "evaluate_policy", "random_starts"]
 
@@ -132,7 +132,7 @@ class GreedyPolicy:
         self._low, self._high = space.clip_bounds()
         self.node_candidates = positive_int(node_candidates, "node_candidates", minimum=0, maximum=MAX_CANDIDATES)
         self.nodes = None if nodes is None else _check_nodes(nodes, d)
-        self.rng = _generator(rng)
+        self.rng = generator(0 if rng is None else rng)
 
     def __call__(self, observation: Any) -> np.ndarray:
         """The action at ``observation``: the (d,) target of the greedy extension from that state.
@@ -274,15 +274,6 @@ def default_max_steps(space: StateSpace, radius: float) -> int:
     span = np.where(space.wrap, space.period / 2, np.asarray(space.high) - np.asarray(space.low))
     steps = 4 * float(np.linalg.norm(span)) / float(radius)
     return int(math.ceil(steps)) if math.isfinite(steps) and steps < 1e9 else 10**9
-
-
-def _generator(rng: Any) -> np.random.Generator:
-    """A numpy Generator from a Generator, a non-negative int seed or None (seed 0)."""
-    if isinstance(rng, np.random.Generator):
-        return rng
-    if rng is None:
-        return np.random.default_rng(0)
-    return np.random.default_rng(positive_int(rng, "rng (a seed)", minimum=0))
 
 
 def _check_nodes(nodes: Any, dim: int) -> np.ndarray:

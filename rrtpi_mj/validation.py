@@ -65,6 +65,20 @@ def finite_float(value: Any, name: str) -> float:
     return number
 
 
+def generator(value: Any, name: str = "rng") -> np.random.Generator:
+    """A numpy Generator: ``value`` itself if it is one, else a new one seeded by ``value``, a
+    non-negative int (bools and floats are refused).
+
+    Raises:
+        ConfigurationError: naming ``name``.
+    """
+    if isinstance(value, np.random.Generator):
+        return value
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ConfigurationError(f"{name} must be a numpy Generator or a non-negative int seed, got {value!r}")
+    return np.random.default_rng(positive_int(value, f"{name} (a seed)", minimum=0))
+
+
 def discount(value: Any, name: str = "gamma") -> float:
     """``value`` as a discount factor: a finite float in [0, 1).
 

@@ -11,7 +11,7 @@ from rrtpi_mj.domains import StateSpace
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import Experience, fitted_policy_evaluation
 from rrtpi_mj.particles import ParticlePdf
-from rrtpi_mj.validation import discount, finite_float, positive_int
+from rrtpi_mj.validation import discount, finite_float, generator, positive_int
 
 
 @pytest.mark.parametrize("value", [0, -1, 2.5, float("nan"), float("inf"), None, "3", True, [3]])
@@ -76,3 +76,12 @@ def test_discount_refuses_the_rest_with_its_name(value, match):
         discount(value)
     with pytest.raises(ConfigurationError, match="^discount"):
         discount(value, "discount")
+
+
+def test_generator_takes_a_generator_or_a_seed():
+    rng = np.random.default_rng(7)
+    assert generator(rng) is rng
+    assert generator(np.int64(3)).random() == np.random.default_rng(3).random()
+    for bad in (True, 1.0, -1, None, "3"):
+        with pytest.raises(ConfigurationError, match="rng"):
+            generator(bad)

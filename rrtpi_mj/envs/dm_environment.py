@@ -26,7 +26,7 @@ from dm_env import specs
 from rrtpi_mj.domains.base import Domain
 from rrtpi_mj.envs.episode import Episode
 from rrtpi_mj.envs.registry import make_robot, parse_env_id
-from rrtpi_mj.errors import ConfigurationError
+from rrtpi_mj.validation import generator
 
 __all__ = ["RobotEnvironment", "make_dm_env"]
 
@@ -54,12 +54,7 @@ class RobotEnvironment(dm_env.Environment):
     ) -> None:
         self.episode = Episode(domain, max_steps=max_steps, random_start=random_start)
         self.domain = domain
-        if isinstance(seed, np.random.Generator):
-            self.rng = seed
-        elif seed is None or (isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed >= 0):
-            self.rng = np.random.default_rng(seed)
-        else:
-            raise ConfigurationError(f"seed must be a non-negative int, a numpy Generator or None, got {seed!r}")
+        self.rng = np.random.default_rng() if seed is None else generator(seed, "seed")
         dim = self.episode.dim
         self._observation_spec = specs.BoundedArray(
             (dim,), np.float64, self.episode.low, self.episode.high, name="state"
