@@ -16,8 +16,9 @@ from typing import Any
 import numpy as np
 
 from rrtpi_mj.errors import ConfigurationError, RenderingError
+from rrtpi_mj.validation import positive_int
 
-__all__ = ["Lines", "SceneRenderer", "make_renderer"]
+__all__ = ["Lines", "SceneRenderer", "frame_size", "make_renderer"]
 
 #: scene geoms kept free beyond the model's own and the overlays (labels, decorations)
 SPARE_GEOMS = 500
@@ -95,6 +96,25 @@ class Lines:
             scene.ngeom += 1
 
 
+def frame_size(size: Any) -> tuple[int, int]:
+    """(width, height) of a frame: two even integers >= 16 (H.264 needs even sizes).
+
+    Raises:
+        ConfigurationError: anything else.
+    """
+    try:
+        width, height = size
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"size must be (width, height), got {size!r}") from None
+    try:
+        width, height = positive_int(width, "width", minimum=16), positive_int(height, "height", minimum=16)
+    except ConfigurationError:
+        raise ConfigurationError(f"size must be two even numbers >= 16, got {size!r}") from None
+    if width % 2 or height % 2:
+        raise ConfigurationError(f"size must be two even numbers >= 16, got {size!r}")
+    return width, height
+
+
 class SceneRenderer:
     """Offscreen frames of a Robot at planning states, with line overlays.
 
@@ -112,12 +132,7 @@ class SceneRenderer:
     def __init__(self, domain: Any, size: tuple[int, int] = (640, 480), *, max_lines: int = 0) -> None:
         import mujoco
 
-        try:
-            width, height = (int(v) for v in size)
-        except (TypeError, ValueError):
-            raise ConfigurationError(f"size must be (width, height), got {size!r}") from None
-        if width % 2 or height % 2 or min(width, height) < 16:
-            raise ConfigurationError(f"size must be two even numbers >= 16, got {size!r}")
+        width, height = frame_size(size)
         self.domain = domain
         self.size = (width, height)
         self._model = domain.model

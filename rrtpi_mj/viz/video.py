@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rrtpi_mj.errors import ConfigurationError
-from rrtpi_mj.viz.scene import Lines, SceneRenderer, make_renderer
+from rrtpi_mj.viz.scene import Lines, SceneRenderer, frame_size, make_renderer
 
 __all__ = ["Replay", "VideoStats", "make_renderer", "parse_size", "render_video", "replay_motions", "replay_path"]
 
@@ -216,9 +216,7 @@ def render_video(
 
     if not isinstance(fps, int | np.integer) or not 1 <= fps <= 240:
         raise ConfigurationError(f"fps must be an integer from 1 to 240, got {fps!r}")
-    width, height = size
-    if width % 2 or height % 2 or min(width, height) < 16:
-        raise ConfigurationError(f"size must be two even numbers >= 16, got {size!r}")
+    width, height = frame_size(size)
     out_file = Path(out_file)
     if out_file.suffix.lower() != ".mp4":
         raise ConfigurationError(f"the video file must end in .mp4, got {out_file}")
