@@ -150,6 +150,8 @@ class Plan:
     seconds: float = 0.0
     tree_node: int = -1
     starts: int = 1
+    #: the RRTPI iteration whose tree the plan came from (``Result.plan`` sets it; -1: not known)
+    tree_iteration: int = -1
     #: the domain the plan was made in (``plan_path`` sets it): ``trajectory`` checks its samples with it
     domain: Domain | None = field(default=None, repr=False, compare=False)
 
@@ -212,6 +214,7 @@ class Plan:
             "extensions": self.extensions,
             "seconds": self.seconds,
             "tree_node": self.tree_node,
+            "tree_iteration": self.tree_iteration,
             "starts": self.starts,
         }
 

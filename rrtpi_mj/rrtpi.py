@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -220,21 +220,37 @@ class Result:
         policy.domain = noisy_domain(self.domain, noise_std)
         return policy.rollout(start, np.random.default_rng(seed))
 
-    def plan(self, rule: str | None = None, iteration: int = -1, *, seed: int = 0, **options: Any) -> Plan:
+    def plan(self, rule: str | None = None, iteration: int | None = None, *, seed: int = 0, **options: Any) -> Plan:
         """The best tree path shortened by real motions of the domain's controller (a ``Plan``).
 
         Planned from the tree path to ``best_node(rule, iteration)`` and from tree paths to
         other goal nodes, the best kept; see ``rrtpi_mj.plan.plan_tree`` and ``plan_path``.
 
         Args:
-            rule, iteration: which tree and node (as for ``best_path``).
+            rule: the best-node rule (as for ``best_path``).
+            iteration: the tree to plan in; default (None) ``plan_iteration()``, the last tree
+                that holds a goal node (every tree is grown from the start by the real
+                controller, so an earlier tree's path to the goal is as executable as the
+                last's; a last tree that missed the goal does not make the plan miss it).
+                The plan's ``tree_iteration`` says which tree it came from.
             seed: the plan's randomness (candidates and any transition noise).
             options: for ``plan_tree`` (starts) and ``plan_path`` (tolerance, patience, ...).
         """
-        i = self._iteration(iteration)
-        return plan_tree(
+        i = self.plan_iteration() if iteration is None else self._iteration(iteration)
+        plan = plan_tree(
             self.domain, self.trees[i], self.best_node(rule, i), positive_int(seed, "seed", minimum=0), **options
         )
+        return replace(plan, tree_iteration=i % len(self.trees))
+
+    def plan_iteration(self) -> int:
+        """The iteration ``plan()`` plans in by default: the last whose tree holds a goal node,
+        else the last."""
+        n = len(self.trees)
+        self._iteration(-1)  # no tree yet: the usual error
+        for i in range(n - 1, -1, -1):
+            if np.any(self.trees[i].terminal == Terminal.GOAL):
+                return i
+        return n - 1
 
     def best_path(self, rule: str | None = None, iteration: int = -1) -> np.ndarray:
         """(K, d) the tree path from the root (the start) to the best node: the paper's trajectory."""

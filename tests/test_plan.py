@@ -118,6 +118,31 @@ def test_plan_from_a_run_ends_in_the_goal_avoids_puddles_and_is_deterministic(sm
     assert_real_chain(world, plan)
 
 
+def test_by_default_a_plan_comes_from_the_last_tree_that_holds_a_goal_node(small_run) -> None:
+    """A last tree that missed the goal does not make the plan miss it (the ``under`` preset's
+    failure): ``plan()`` plans in the last tree with a goal node; ``iteration=`` still picks one."""
+    from dataclasses import replace
+
+    reached = small_run
+    missed = RRTPI(reached.domain, samples=3, seed=0).run(iterations=1)  # 3 nodes: nowhere near the goal
+    assert not np.any(missed.trees[0].terminal == Terminal.GOAL)
+    both = replace(
+        reached,
+        trees=[reached.trees[0], missed.trees[0]],
+        values=[reached.values[0], missed.values[0]],
+        history=[*reached.history, *missed.history],
+        stats=[*reached.stats, *missed.stats],
+    )
+    assert both.plan_iteration() == 0
+    plan = both.plan(seed=5, starts=1)
+    assert plan.tree_iteration == 0 and plan.reached_goal and plan.summary()["tree_iteration"] == 0
+    assert np.array_equal(plan.path, reached.plan(seed=5, starts=1).path)
+    last = both.plan(iteration=-1, seed=5, starts=1)
+    assert last.tree_iteration == 1 and not last.reached_goal
+    # No tree with a goal node: the last tree, as before.
+    assert replace(both, trees=[missed.trees[0], missed.trees[0]]).plan_iteration() == 1
+
+
 def test_a_run_directory_holds_the_plan_and_its_motions_replay(small_run, tmp_path) -> None:
     from rrtpi_mj.run_directory import load_run, write_run
     from rrtpi_mj.viz.video import replay_motions

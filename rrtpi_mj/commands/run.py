@@ -485,6 +485,14 @@ def _run_locked(
     )
 
 
+def _plan_source(plan: Any, trees: int) -> str:
+    """Which tree path a plan started from, in words (the last tree's, or an earlier one's)."""
+    i = getattr(plan, "tree_iteration", -1)
+    if i < 0 or i == trees - 1:
+        return "the tree path"
+    return f"the tree path of iteration {i + 1} (the last tree holds no goal node)"
+
+
 def timed_plan(world: Any, plan: Any) -> tuple[Any, Any, str | None]:
     """The plan timed under the robot's default limits and executed by its servos.
 
@@ -631,7 +639,8 @@ def report(outcome: RunOutcome, stream: TextIO) -> None:
         say(f"  its fingertip moves {_sig(tip_length)} {world.workspace_unit} (straight between nodes)")
     if plan is not None:
         say(
-            f"plan (the tree path shortened by the {controller} controller's own motions): length "
+            f"plan ({_plan_source(plan, len(result.trees))} shortened by the {controller} controller's own motions): "
+            f"length "
             f"{length(plan.length)}, {'reaches' if plan.reached_goal else 'does not reach'} the goal; "
             f"{plan.shortcuts_accepted + plan.goal_moves_accepted} of "
             f"{plan.shortcuts_tried + plan.goal_moves_tried} candidates accepted, {plan.seconds:.1f} s"
