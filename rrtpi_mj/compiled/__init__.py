@@ -73,7 +73,7 @@ def cache_dir_fallback(environ: dict[str, str] | os._Environ[str] = os.environ) 
 _KERNELS: list[Kernel] = []
 #: the modules that define kernels (all imported before the first compile, so that a kernel
 #: calling another one finds it compiled)
-_MODULES = ("kdtree", "growth", "planar", "servo", "trees")
+_MODULES = ("kdtree", "growth", "geom_bounds", "planar", "servo", "trees")
 
 
 class Kernel:

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from rrtpi_mj.compiled import compile_all, growth, kdtree, planar, servo, trees
+from rrtpi_mj.compiled import compile_all, geom_bounds, growth, kdtree, planar, servo, trees
 from rrtpi_mj.domains.base import Terminal
 from rrtpi_mj.regions import Box, Capsule, Disc
 from rrtpi_mj.state_space import StateSpace
@@ -47,6 +47,7 @@ def warm_up() -> float:
     servo.servo_motions(
         rollout, points[:n], points[:n], bad, np.array([1, 2]), 3, 2, 0.0, 0.01, np.zeros(2), np.empty((n, 4, 2))
     )
+    _warm_geom_bounds()
     parents = np.arange(-1, n - 1)
     trees.depths(parents, np.empty(n, dtype=np.int64))
     trees.accumulate(parents, np.ones(n), np.empty(n))
@@ -73,3 +74,31 @@ def warm_up() -> float:
         np.zeros(r, dtype=np.int64), np.zeros((r, 2)), flags[2], flags[3], flags[4], np.zeros((r, 2)), 0,
     )  # fmt: skip
     return time.perf_counter() - started
+
+
+#: a hinged box beside a fixed one and a floor: every kernel of ``geom_bounds`` and every rule
+_BOXES = """
+<mujoco>
+  <worldbody>
+    <geom name="floor" type="plane" size="1 1 0.1" pos="0 0 -1"/>
+    <geom name="wall" type="box" pos="1 0 0" size="0.1 0.1 0.1"/>
+    <body name="arm">
+      <joint name="hinge" type="hinge" axis="0 0 1"/>
+      <geom name="link" type="box" pos="0.3 0 0" size="0.2 0.05 0.05"/>
+      <geom name="rod" type="capsule" fromto="0 0 0 0 0.3 0" size="0.02"/>
+      <site name="tip" pos="0.5 0 0"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _warm_geom_bounds() -> None:
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(_BOXES)
+    data = mujoco.MjData(model)
+    bounds = geom_bounds.bounds_model(model, data, model.qpos0.copy(), np.array([0]), 0, np.zeros(3), 0.1)
+    assert bounds is not None
+    geom_bounds.certify_rows(bounds, np.linspace(-3.0, 3.0, 8)[:, None], np.empty(8, dtype=np.int8))
+    geom_bounds.forward_kinematics(bounds, model.qpos0.copy(), np.empty((model.nbody, 3)), np.empty((model.nbody, 3, 3)))

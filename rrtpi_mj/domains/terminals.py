@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rrtpi_mj.compiled import geom_bounds
 from rrtpi_mj.domains.base import Terminal, first_region_entry, padded_bounds
 from rrtpi_mj.domains.joints import JointGroup
 from rrtpi_mj.errors import ConfigurationError, ModelError
@@ -434,6 +435,11 @@ class GeomTerminals(TerminalDetector):
     margin (and a body pair with some allowed robot x hazard pairs gets an ``<exclude>`` and
     explicit pairs for the rest).
 
+    Before MuJoCo, a compiled first pass (``bounds``, ``rrtpi_mj.compiled.geom_bounds``) proves
+    most states free with the geoms' oriented bounding boxes, and only the others go to MuJoCo;
+    it never changes a code (a proved code is the one MuJoCo gives; ``classify_each`` is MuJoCo
+    alone, the reference). Setting ``bounds`` to None leaves every state to MuJoCo.
+
     Args:
         spec: the robot's MjSpec (as compiled into its physics model; not modified).
         joints: the planned joints (in the compiled model, whose ids the twin shares).
@@ -525,6 +531,11 @@ class GeomTerminals(TerminalDetector):
         self._site_id = self._model.site(site).id
         self._pair_kind = {frozenset((p.geom1, p.geom2)): p for p in pairs}
         self._batch_datas: list[mujoco.MjData] | None = None
+        #: the compiled first pass of ``classify`` and ``stop`` (None: this model's joints have no
+        #: compiled kinematics; every state goes to MuJoCo)
+        self.bounds = geom_bounds.bounds_model(
+            self._model, self._data, hold_qpos, joints.qpos_adr, self._site_id, self.target, radius
+        )
 
     # -- which geoms and pairs ---------------------------------------------------------------------
 
@@ -757,9 +768,30 @@ class GeomTerminals(TerminalDetector):
     BATCH = 32
     #: from this many states on, the batch is spread over every core
     THREADED = 512
+    #: ``stop``: unsettled substeps of a motion MuJoCo checks per round
+    STOP_CHUNK = 4
 
     def classify(self, states: np.ndarray) -> np.ndarray:
+        """See ``TerminalDetector.classify``: the oriented-box first pass (``bounds``) settles the
+        states it can prove free (``rrtpi_mj.compiled.geom_bounds``), MuJoCo's collision detection
+        the rest; the codes are MuJoCo's either way (``classify_each`` is the reference)."""
         states = np.asarray(states, dtype=float).reshape(-1, self.joints.dim)
+        if self.bounds is None:
+            return self._exact(states)
+        codes = self._certified(states)
+        unsure = np.flatnonzero(codes < 0)
+        if len(unsure):
+            codes[unsure] = self._exact(states[unsure])
+        return codes
+
+    def _certified(self, states: np.ndarray) -> np.ndarray:
+        """(N,) int8: 0 or GOAL where the boxes prove it, ``geom_bounds.UNCERTAIN`` elsewhere."""
+        codes = np.empty(len(states), dtype=np.int8)
+        geom_bounds.certify_rows(self.bounds, np.ascontiguousarray(states, dtype=float), codes)
+        return codes
+
+    def _exact(self, states: np.ndarray) -> np.ndarray:
+        """MuJoCo's codes: in C over a batch (``_batch_codes``), or one state at a time."""
         if len(states) >= self.BATCH:
             return self._batch_codes(states)
         return self.classify_each(states)
@@ -801,8 +833,14 @@ class GeomTerminals(TerminalDetector):
         return np.where(found > 0, _HAZARD, np.where(goal, _GOAL, 0)).astype(np.int8)
 
     def stop(self, path: np.ndarray) -> Stop:
-        """See ``TerminalDetector.stop``: every substep after the start is tested and the motion
-        stops at the first terminal one (``segment`` is the step that reached it)."""
+        """See ``TerminalDetector.stop``: the substeps after the start are tested in order and the
+        motion stops at the first terminal one (``segment`` is the step that reached it).
+
+        The oriented-box first pass settles every substep it can prove free at once; MuJoCo
+        then checks, in rounds, each motion's next ``STOP_CHUNK`` unsettled substeps before its
+        first known terminal one, so the substeps after a motion's first hazard are rarely
+        checked at all. The result is that of classifying every substep with MuJoCo.
+        """
         path = np.asarray(path, dtype=float)
         n, k = path.shape[:2]
         next_states = path[:, -1].copy()
@@ -810,7 +848,24 @@ class GeomTerminals(TerminalDetector):
         segments = np.full(n, -1)
         if n == 0 or k < 2:
             return Stop(next_states, codes, segments)
-        substeps = self.classify(path[:, 1:].reshape(-1, path.shape[2])).reshape(n, k - 1)
+        flat = path[:, 1:].reshape(-1, path.shape[2])
+        if self.bounds is None:
+            substeps = self._exact(flat).reshape(n, k - 1)
+        else:
+            substeps = self._certified(flat).reshape(n, k - 1)
+            chunk = np.arange(self.STOP_CHUNK)
+            while True:
+                known = substeps > 0  # a terminal substep, proved or checked
+                ends = np.where(known.any(axis=1), known.argmax(axis=1), k - 1)
+                unsure = (substeps < 0) & (np.arange(k - 1) < ends[:, None])
+                rows = np.flatnonzero(unsure.any(axis=1))
+                if not len(rows):
+                    break
+                # each row's next STOP_CHUNK unsettled substeps (fewer where it has fewer)
+                order = np.argsort(~unsure[rows], axis=1, kind="stable")[:, : self.STOP_CHUNK]
+                take = chunk[None, : order.shape[1]] < unsure[rows].sum(axis=1)[:, None]
+                r, c = np.broadcast_to(rows[:, None], order.shape)[take], order[take]
+                substeps[r, c] = self._exact(path[r, c + 1])
         hit = substeps != 0
         rows = np.flatnonzero(hit.any(axis=1))
         first = hit[rows].argmax(axis=1)
