@@ -82,6 +82,10 @@ class BoundsModel(NamedTuple):
             the boxes, for a pair whose collision function computes the distance; FILTER:
             MuJoCo's own bounding-sphere filter only, for box-box and capsule-box, whose
             contacts may be reported at a distance below the true one; NEVER).
+        first, second: (P,) the pairs' geoms, as flat arrays for the kernel's inner loop.
+        reach2: (P,) the squared centre distance beyond which a pair is apart at once: its
+            bounding spheres' radii plus its margin, squared (MuJoCo's ``geom_rbound`` for a
+            FILTER pair, the boxes' for an EXACT one; infinite for a plane or a NEVER pair).
         site_body: the goal site's body; site_pos: (3,) its position in that body's frame.
         target: (3,) the goal ball's centre; goal: (2,) its radius squared and GOAL_BAND.
     """
@@ -109,6 +113,9 @@ class BoundsModel(NamedTuple):
     pairs: np.ndarray
     margin: np.ndarray
     rule: np.ndarray
+    first: np.ndarray
+    second: np.ndarray
+    reach2: np.ndarray
     site_body: int
     site_pos: np.ndarray
     target: np.ndarray
@@ -221,6 +228,18 @@ def bounds_model(
             kind[i] = NONE  # height fields, SDFs: left to MuJoCo
     kind[~np.all(np.isfinite(half), axis=1)] = NONE
     half = np.where(np.isfinite(half), half, 0.0)
+    pair_index = np.array([(index[a], index[b]) for a, b, _ in pairs], dtype=np.int64).reshape(-1, 2)
+    margin = np.array([m + TOLERANCE for _, _, m in pairs], dtype=float)
+    rule = np.array([_rule(model, a, b, kind[index[a]], kind[index[b]]) for a, b, _ in pairs], dtype=np.int64)
+    box_radius = np.linalg.norm(half, axis=1)
+    rbound = np.array([model.geom_rbound[g] for g in used], dtype=float)
+    reach = np.full(len(pairs), np.inf)
+    for p, (i, j) in enumerate(pair_index):
+        if rule[p] == FILTER:  # primitives (box, capsule): the box's centre is the geom's origin
+            reach[p] = rbound[i] + rbound[j] + margin[p]
+        elif rule[p] == EXACT and kind[i] == BOX and kind[j] == BOX:
+            reach[p] = box_radius[i] + box_radius[j] + margin[p]
+    reach2 = reach * reach
     axis = np.array(model.jnt_axis, dtype=float).reshape(-1, 3)
     norms = np.linalg.norm(axis, axis=1)
     axis = axis / np.where(norms > 0, norms, 1.0)[:, None]
@@ -243,12 +262,15 @@ def bounds_model(
         geom_rot=np.array([_rotation(model.geom_quat[g]) for g in used], dtype=float).reshape(-1, 3, 3),
         box_center=np.array([model.geom_aabb[g, :3] for g in used], dtype=float).reshape(-1, 3),
         box_half=half,
-        box_radius=np.linalg.norm(half, axis=1),
+        box_radius=box_radius,
         kind=kind,
-        rbound=np.array([model.geom_rbound[g] for g in used], dtype=float),
-        pairs=np.array([(index[a], index[b]) for a, b, _ in pairs], dtype=np.int64).reshape(-1, 2),
-        margin=np.array([m + TOLERANCE for _, _, m in pairs], dtype=float),
-        rule=np.array([_rule(model, a, b, kind[index[a]], kind[index[b]]) for a, b, _ in pairs], dtype=np.int64),
+        rbound=rbound,
+        pairs=pair_index,
+        margin=margin,
+        rule=rule,
+        first=np.ascontiguousarray(pair_index[:, 0]),
+        second=np.ascontiguousarray(pair_index[:, 1]),
+        reach2=reach2,
         site_body=site_body,
         site_pos=np.array(model.site_pos[site], dtype=float),
         target=np.array(target, dtype=float),
@@ -403,48 +425,44 @@ def certify_rows(bm, states, codes):  # pragma: no cover - compiled
     xpos, xmat = np.empty((nbody, 3)), np.empty((nbody, 3, 3))
     center, axes, extent = np.empty((ngeom, 3)), np.empty((ngeom, 3, 3)), np.empty((ngeom, 3))
     origin = np.empty((ngeom, 3))
-    half, radius, kind, pairs, margin, rule = bm.box_half, bm.box_radius, bm.kind, bm.pairs, bm.margin, bm.rule
-    first = 0
+    half, radius, kind, margin, rule = bm.box_half, bm.box_radius, bm.kind, bm.margin, bm.rule
+    first, second, reach2 = bm.first, bm.second, bm.reach2
+    npairs = first.shape[0]
+    last = 0
     for n in range(states.shape[0]):
         for k in range(bm.qpos_adr.shape[0]):
             qpos[bm.qpos_adr[k]] = states[n, k]
         forward_kinematics(bm, qpos, xpos, xmat)
         geom_boxes(bm, xpos, xmat, origin, center, axes, extent)
         code = 0
-        for q in range(pairs.shape[0]):
+        for q in range(npairs):
             # the pair that stopped the last state's proof first (neighbouring states of a
             # motion fail on the same pair), then the others in order
-            p = first if q == 0 else (q - 1 if q <= first else q)
-            g1, g2 = pairs[p, 0], pairs[p, 1]
+            p = last if q == 0 else (q - 1 if q <= last else q)
+            g1, g2 = first[p], second[p]
+            d0 = center[g2, 0] - center[g1, 0]
+            d1 = center[g2, 1] - center[g1, 1]
+            d2 = center[g2, 2] - center[g1, 2]
+            if d0 * d0 + d1 * d1 + d2 * d2 > reach2[p]:  # the bounding spheres: most pairs
+                continue
             k1, k2 = kind[g1], kind[g2]
-            if rule[p] == 2:  # NEVER
+            m = margin[p]
+            if rule[p] != 0:  # FILTER (its sphere test was all) or NEVER
                 apart = False
-            elif rule[p] == 1:  # FILTER: MuJoCo's bounding-sphere filter (neither is a plane)
-                e0 = origin[g2, 0] - origin[g1, 0]
-                e1 = origin[g2, 1] - origin[g1, 1]
-                e2 = origin[g2, 2] - origin[g1, 2]
-                bound = bm.rbound[g1] + bm.rbound[g2] + margin[p]
-                apart = e0 * e0 + e1 * e1 + e2 * e2 > bound * bound
             elif k1 == 1:
-                apart = _plane_gap(half, center, axes, g2, g1) > margin[p]
+                apart = _plane_gap(half, center, axes, g2, g1) > m
             elif k2 == 1:
-                apart = _plane_gap(half, center, axes, g1, g2) > margin[p]
-            else:  # the spheres and the world-aligned boxes here, the 15 axes in the call
-                d0 = center[g2, 0] - center[g1, 0]
-                d1 = center[g2, 1] - center[g1, 1]
-                d2 = center[g2, 2] - center[g1, 2]
-                m = margin[p]
-                reach = radius[g1] + radius[g2] + m
+                apart = _plane_gap(half, center, axes, g1, g2) > m
+            else:  # the world-aligned boxes, then the 15 axes
                 apart = (
-                    d0 * d0 + d1 * d1 + d2 * d2 > reach * reach
-                    or abs(d0) - extent[g1, 0] - extent[g2, 0] > m
+                    abs(d0) - extent[g1, 0] - extent[g2, 0] > m
                     or abs(d1) - extent[g1, 1] - extent[g2, 1] > m
                     or abs(d2) - extent[g1, 2] - extent[g2, 2] > m
                     or _boxes_apart(half, radius, center, axes, extent, g1, g2, m)
                 )
             if not apart:
                 code = -1
-                first = p
+                last = p
                 break
         if code == 0:
             b = bm.site_body
