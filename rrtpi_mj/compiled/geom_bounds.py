@@ -12,9 +12,12 @@ proof, in the style of VAMP's and cuRobo's bounding-volume checks, but exact in 
   primitives, the vertices' box for a mesh, whose convex hull MuJoCo collides; grown at
   build time where a float32 vertex lies outside it), a plane by its half-space;
 * a pair is *certainly apart* when a lower bound on its distance exceeds its margin (plus
-  ``TOLERANCE``): the bounding spheres' gap, else the separating-axis gap of the two boxes
-  (the largest gap along the 15 axes of the separating-axis test; a gap along any unit
-  direction is a lower bound on the distance);
+  ``TOLERANCE``): the bounding spheres' gap, else the world-aligned boxes', else a
+  separating-axis gap of the two boxes (a gap along any unit direction is a lower bound on the
+  distance). That is enough where MuJoCo's collision function computes the distance (convex
+  GJK, spheres, capsules, planes: rule EXACT); a box-box or capsule-box pair (rule FILTER) is
+  proved apart only by MuJoCo's own bounding-sphere filter, since ``mjc_BoxBox`` was measured
+  reporting a contact at 9.7 mm for a pair 10.9 mm apart under a 10 mm margin;
 * ``certify_rows`` gives each state NONE or GOAL where every pair the twin can report is
   certainly apart and the site is clearly inside or outside the goal ball (by more than
   ``GOAL_BAND``), and UNCERTAIN otherwise: only those states need MuJoCo's check.
@@ -50,9 +53,10 @@ GOAL_BAND = 1e-9
 BOX, PLANE, NONE = 0, 1, 2
 #: how a pair is proved apart (see ``BoundsModel.rule``)
 EXACT, FILTER, NEVER = 0, 1, 2
-#: MuJoCo's collision functions that may report a contact of a separated pair at less than its
-#: true distance (mjc_BoxBox, mjc_CapsuleBox: measured), so that a pair the boxes prove apart
-#: can still be a contact: for these only MuJoCo's own bounding-sphere filter proves a pair apart
+#: the geom types whose MuJoCo collision function may report a contact of a separated pair at
+#: less than its true distance, so that a pair the boxes prove apart can still be a contact:
+#: box-box (mjc_BoxBox, measured) and capsule-box (mjc_CapsuleBox, its face-and-edge
+#: construction treated alike, unmeasured); for these only MuJoCo's bounding-sphere filter counts
 _APPROXIMATE = {
     frozenset((int(mujoco.mjtGeom.mjGEOM_BOX),)),
     frozenset((int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_BOX))),
@@ -232,9 +236,12 @@ def bounds_model(
     margin = np.array([m + TOLERANCE for _, _, m in pairs], dtype=float)
     rule = np.array([_rule(model, a, b, kind[index[a]], kind[index[b]]) for a, b, _ in pairs], dtype=np.int64)
     box_radius = np.linalg.norm(half, axis=1)
+    box_center = np.array([model.geom_aabb[g, :3] for g in used], dtype=float).reshape(-1, 3)
     rbound = np.array([model.geom_rbound[g] for g in used], dtype=float)
     reach = np.full(len(pairs), np.inf)
     for p, (i, j) in enumerate(pair_index):
+        if rule[p] == FILTER and np.any(box_center[[i, j]] != 0.0):
+            rule[p] = NEVER  # the kernel's sphere test uses the box centres: MuJoCo's are the origins
         if rule[p] == FILTER:  # primitives (box, capsule): the box's centre is the geom's origin
             reach[p] = rbound[i] + rbound[j] + margin[p]
         elif rule[p] == EXACT and kind[i] == BOX and kind[j] == BOX:
@@ -260,7 +267,7 @@ def bounds_model(
         geom_body=np.array([model.geom_bodyid[g] for g in used], dtype=np.int64),
         geom_pos=np.array([model.geom_pos[g] for g in used], dtype=float).reshape(-1, 3),
         geom_rot=np.array([_rotation(model.geom_quat[g]) for g in used], dtype=float).reshape(-1, 3, 3),
-        box_center=np.array([model.geom_aabb[g, :3] for g in used], dtype=float).reshape(-1, 3),
+        box_center=box_center,
         box_half=half,
         box_radius=box_radius,
         kind=kind,
