@@ -25,6 +25,7 @@ neighbours of a state near the seam are found across it.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 from collections import OrderedDict
 from typing import Any
@@ -123,6 +124,22 @@ class EnvelopeRegressor(RegressorMixin, BaseEstimator):  # type: ignore[misc]
         while len(_SEARCHES) > _SEARCHES_KEPT:
             _SEARCHES.popitem(last=False)
         return found
+
+    def with_targets(self, y: np.ndarray) -> EnvelopeRegressor:
+        """This fitted regressor with other targets at the same training points: ``fit(X, y)``
+        with the X it was fitted to, sharing its embedded points and neighbour index."""
+        y = np.asarray(y, dtype=float).reshape(-1)
+        if y.shape != self.targets_.shape or not np.all(np.isfinite(y)):
+            raise ValueError(f"y must be {self.targets_.shape[0]} finite targets, got shape {y.shape}")
+        out = copy.copy(self)
+        out.targets_ = y
+        return out
+
+    def neighbours(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n, k) distances and indices of the training points nearest each (n, d) query point,
+        as ``predict`` finds them (k = min(n_neighbors, training points))."""
+        points = np.ascontiguousarray(self._embed(np.asarray(X, dtype=float).reshape(-1, self.n_features_in_)))
+        return self._neighbours(points, int(min(self.n_neighbors, len(self.targets_))))
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """(n,) the envelope at the (n, d) query points."""

@@ -287,6 +287,28 @@ class _ForestRegression(_RowwiseRegression):
         return total
 
 
+class _EnvelopeRegression(_Regression):
+    """An ``EnvelopeRegressor``: its training points are s at every iteration and its queries
+    [s; s'], so the points are embedded and their neighbours searched once; an iteration only
+    takes the envelope of its targets over them. The plain way's bits: the same embedding, the
+    same search and the same maximum, made once instead of every iteration."""
+
+    def __init__(self, base: Any, states: np.ndarray, both: np.ndarray) -> None:
+        super().__init__(base, states, both)
+        self.template = clone(base).fit(states, np.zeros(len(states)))
+        self.dist, self.idx = self.template.neighbours(both)
+
+    def fit(self, targets: np.ndarray) -> Any:
+        if not np.all(np.isfinite(targets)):
+            return super().fit(targets)  # raises as the plain fit does
+        return self.template.with_targets(targets)
+
+    def predict(self, estimator: Any) -> tuple[np.ndarray, np.ndarray]:
+        values = np.max(estimator.targets_[self.idx] - estimator.penalty * self.dist, axis=1)
+        n = len(self.states)
+        return values[:n], values[n:]
+
+
 def _regression(base: Any, states: np.ndarray, both: np.ndarray) -> _Regression:
     """The fastest way to fit and predict ``base`` that gives the plain way's bits.
 
@@ -302,6 +324,12 @@ def _regression(base: Any, states: np.ndarray, both: np.ndarray) -> _Regression:
     presorted = ours is not None and kind is ours.RegressionTree
     ensemble = sys.modules.get("sklearn.ensemble")
     forests = () if ensemble is None else (ensemble.RandomForestRegressor, ensemble.ExtraTreesRegressor)
+    envelope = sys.modules.get("rrtpi_mj.envelope")
+    if envelope is not None and kind is envelope.EnvelopeRegressor:
+        try:
+            return _EnvelopeRegression(base, states, both)
+        except ValueError:  # bad parameters or states: the plain way raises as it always did
+            return _Regression(base, states, both)
     if not presorted and (kind not in trees + forests or (kind in trees and base.criterion == "poisson")):
         return _Regression(base, states, both)  # poisson: sklearn's y checks need check_input
     rows, index = distinct_rows(both)

@@ -18,11 +18,13 @@ from threadpoolctl import threadpool_limits
 
 from rrtpi_mj.bit_rows import distinct_rows
 from rrtpi_mj.domains import PuddleWorld
+from rrtpi_mj.envelope import EnvelopeRegressor
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.fpe import (
     Experience,
     FPEResult,
     ValueFunction,
+    _EnvelopeRegression,
     _ForestRegression,
     _PresortedTreeRegression,
     _Regression,
@@ -429,6 +431,8 @@ REGRESSORS = {
     "extra-trees": lambda: ExtraTreesRegressor(n_estimators=4, min_samples_split=30, n_jobs=1),
     "random-forest": lambda: RandomForestRegressor(n_estimators=2, min_samples_leaf=5, n_jobs=1),
     "knn": lambda: KNeighborsRegressor(n_neighbors=7),
+    "envelope": lambda: EnvelopeRegressor(n_neighbors=8, penalty=1.0),
+    "envelope-wrapped": lambda: EnvelopeRegressor(n_neighbors=5, penalty=0.5, period=[np.inf, 50.0]),
 }
 
 
@@ -490,6 +494,7 @@ def test_the_identity_tests_cover_the_fast_paths(paper_trees):
     assert kinds["sklearn-tree"] is _TreeRegression
     assert kinds["extra-trees"] is _ForestRegression and kinds["random-forest"] is _ForestRegression
     assert kinds["knn"] is _Regression
+    assert kinds["envelope"] is _EnvelopeRegression and kinds["envelope-wrapped"] is _EnvelopeRegression
 
     # A subclass may override fit or predict: it takes the plain path.
     class MyTree(DecisionTreeRegressor):

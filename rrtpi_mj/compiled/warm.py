@@ -101,4 +101,5 @@ def _warm_geom_bounds() -> None:
     bounds = geom_bounds.bounds_model(model, data, model.qpos0.copy(), np.array([0]), 0, np.zeros(3), 0.1)
     assert bounds is not None
     geom_bounds.certify_rows(bounds, np.linspace(-3.0, 3.0, 8)[:, None], np.empty(8, dtype=np.int8))
-    geom_bounds.forward_kinematics(bounds, model.qpos0.copy(), np.empty((model.nbody, 3)), np.empty((model.nbody, 3, 3)))
+    frames = np.empty((model.nbody, 3)), np.empty((model.nbody, 3, 3))
+    geom_bounds.forward_kinematics(bounds, model.qpos0.copy(), *frames)
