@@ -126,7 +126,8 @@ class Plan:
         shortcuts_tried, shortcuts_accepted: shortcut candidates simulated and accepted.
         goal_moves_tried, goal_moves_accepted: goal-move candidates simulated and accepted.
         rounds: candidate rounds run.
-        extensions: extensions simulated while planning (all candidates included).
+        extensions: extensions simulated while planning, every candidate included (and, from
+            ``plan_tree``, every start's: the cost of the plan, not of the start it kept).
         seconds: wall time of planning.
     """
 
@@ -1348,7 +1349,8 @@ def plan_tree(
         if best is None or (plan.reached_goal, -plan.length) > (best.reached_goal, -best.length):
             best = plan
     assert best is not None
-    return replace(best, starts=len(chosen), seconds=time.perf_counter() - started)
+    total = sum(plan.extensions for plan in plans)  # every start's candidates were simulated
+    return replace(best, starts=len(chosen), extensions=total, seconds=time.perf_counter() - started)
 
 
 def _plan_options() -> dict[str, Any]:

@@ -143,6 +143,23 @@ def test_by_default_a_plan_comes_from_the_last_tree_that_holds_a_goal_node(small
     assert replace(both, trees=[missed.trees[0], missed.trees[0]]).plan_iteration() == 1
 
 
+def test_a_plans_extensions_count_every_start_it_simulated(small_run) -> None:
+    world = small_run.domain
+    simulated = [0]
+    extend_motions = world.extend_motions
+
+    def counted(states, *args, **kwargs):
+        simulated[0] += len(states)
+        return extend_motions(states, *args, **kwargs)
+
+    world.extend_motions = counted
+    try:
+        plan = small_run.plan(seed=3, starts=3)
+    finally:
+        del world.extend_motions
+    assert plan.starts == 3 and plan.extensions == simulated[0] > 0
+
+
 def test_a_run_directory_holds_the_plan_and_its_motions_replay(small_run, tmp_path) -> None:
     from rrtpi_mj.run_directory import load_run, write_run
     from rrtpi_mj.viz.video import replay_motions
