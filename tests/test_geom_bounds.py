@@ -116,7 +116,7 @@ def test_the_box_gap_never_exceeds_mujocos_distance(det) -> None:
         data.qpos[det.joints.qpos_adr] = state
         mujoco.mj_kinematics(model, data)
         for p, (a, b, margin) in enumerate(pairs):
-            one = bm._replace(pairs=bm.pairs[p : p + 1], margin=bm.margin[p : p + 1])
+            one = bm._replace(**{f: getattr(bm, f)[p : p + 1] for f in ("first", "second", "margin", "rule", "reach2")})
             code = np.empty(1, dtype=np.int8)
             geom_bounds.certify_rows(one._replace(goal=np.array([-1.0, 0.0])), state[None], code)
             if code[0] == 0:  # proved apart

@@ -38,7 +38,15 @@ import numpy as np
 
 from rrtpi_mj.compiled import inline, jit
 
-__all__ = ["BoundsModel", "UNCERTAIN", "bounds_model", "certify_rows", "forward_kinematics", "twin_pairs"]
+__all__ = [
+    "BoundsModel",
+    "UNCERTAIN",
+    "bounds_model",
+    "certify_rows",
+    "filters_body_pair",
+    "forward_kinematics",
+    "twin_pairs",
+]
 
 #: the code of a state whose terminal only MuJoCo's check can tell
 UNCERTAIN = -1
@@ -78,15 +86,12 @@ class BoundsModel(NamedTuple):
         jnt_type, jnt_qadr: (njnt,) each joint's type (hinge or slide) and qpos address.
         jnt_pos, jnt_axis: (njnt, 3) its anchor and (unit) axis in its body's frame.
         geom_body: (G,) the body of each bounded geom; geom_pos, geom_rot: its frame in the body's.
-        box_center, box_half: (G, 3) its box in its own frame; box_radius: (G,) the box's
-            bounding-sphere radius; kind: (G,) BOX, PLANE or NONE.
-        rbound: (G,) MuJoCo's bounding-sphere radius of each geom (``geom_rbound``).
-        pairs: (P, 2) indices into the bounded geoms of each pair the twin can report;
+        box_center, box_half: (G, 3) its box in its own frame; kind: (G,) BOX, PLANE or NONE.
+        first, second: (P,) indices into the bounded geoms of each pair the twin can report;
             margin: (P,) its margin plus TOLERANCE; rule: (P,) how it is proved apart (EXACT:
             the boxes, for a pair whose collision function computes the distance; FILTER:
             MuJoCo's own bounding-sphere filter only, for box-box and capsule-box, whose
             contacts may be reported at a distance below the true one; NEVER).
-        first, second: (P,) the pairs' geoms, as flat arrays for the kernel's inner loop.
         reach2: (P,) the squared centre distance beyond which a pair is apart at once: its
             bounding spheres' radii plus its margin, squared (MuJoCo's ``geom_rbound`` for a
             FILTER pair, the boxes' for an EXACT one; infinite for a plane or a NEVER pair).
@@ -111,10 +116,7 @@ class BoundsModel(NamedTuple):
     geom_rot: np.ndarray
     box_center: np.ndarray
     box_half: np.ndarray
-    box_radius: np.ndarray
     kind: np.ndarray
-    rbound: np.ndarray
-    pairs: np.ndarray
     margin: np.ndarray
     rule: np.ndarray
     first: np.ndarray
@@ -126,20 +128,29 @@ class BoundsModel(NamedTuple):
     goal: np.ndarray
 
 
+def filters_body_pair(model: mujoco.MjModel, b1: int, b2: int, *, filter_parent: bool = True) -> bool:
+    """Whether MuJoCo's broad phase never collides bodies ``b1`` and ``b2``: one weld body, or
+    (with its parent filter on) parent and child weld bodies, the world excepted."""
+    weld = model.body_weldid
+    w1, w2 = int(weld[b1]), int(weld[b2])
+    if w1 == w2:
+        return True
+    parent1, parent2 = int(weld[model.body_parentid[w1]]), int(weld[model.body_parentid[w2]])
+    return filter_parent and w1 != 0 and w2 != 0 and (w1 == parent2 or w2 == parent1)
+
+
 def twin_pairs(model: mujoco.MjModel) -> list[tuple[int, int, float]]:
     """Every geom pair (ids) that ``mj_collision`` on ``model`` can report, with its margin.
 
     Explicit ``<pair>`` elements (their own margin), then the pairs MuJoCo's broad phase can
-    produce: compatible contype / conaffinity bitmasks, not on one weld body, not parent and
-    child when the parent filter is on (weld bodies, the world excepted), no ``<exclude>`` of
-    their bodies (margin: the larger geom margin). A pair is never left out that MuJoCo could
-    check; one it would not check only costs certifications.
+    produce: compatible contype / conaffinity bitmasks, bodies its filters let through
+    (``filters_body_pair``), no ``<exclude>`` of their bodies (margin: the larger geom margin).
+    A pair is never left out that MuJoCo could check; one it would not check only costs
+    certifications.
     """
     out = [
         (int(model.pair_geom1[i]), int(model.pair_geom2[i]), float(model.pair_margin[i])) for i in range(model.npair)
     ]
-    weld = model.body_weldid
-    weld_parent = weld[model.body_parentid[weld]]
     filter_parent = not (model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT))
     excluded = {int(s) for s in model.exclude_signature}
     contype, conaffinity = model.geom_contype, model.geom_conaffinity
@@ -148,10 +159,7 @@ def twin_pairs(model: mujoco.MjModel) -> list[tuple[int, int, float]]:
             if not (contype[g1] & conaffinity[g2] or contype[g2] & conaffinity[g1]):
                 continue
             b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
-            w1, w2 = int(weld[b1]), int(weld[b2])
-            if w1 == w2:
-                continue
-            if filter_parent and w1 != 0 and w2 != 0 and (w1 == weld_parent[b2] or w2 == weld_parent[b1]):
+            if filters_body_pair(model, b1, b2, filter_parent=filter_parent):
                 continue
             low, high = min(b1, b2), max(b1, b2)
             if ((low << 16) + high) in excluded:
@@ -269,10 +277,7 @@ def bounds_model(
         geom_rot=np.array([_rotation(model.geom_quat[g]) for g in used], dtype=float).reshape(-1, 3, 3),
         box_center=box_center,
         box_half=half,
-        box_radius=box_radius,
         kind=kind,
-        rbound=rbound,
-        pairs=pair_index,
         margin=margin,
         rule=rule,
         first=np.ascontiguousarray(pair_index[:, 0]),
@@ -336,11 +341,10 @@ def forward_kinematics(bm, qpos, xpos, xmat):  # pragma: no cover - compiled
 
 
 @jit
-def geom_boxes(bm, xpos, xmat, origin, center, axes, extent):  # pragma: no cover - compiled
-    """Each bounded geom's frame origin (``origin`` (G, 3), MuJoCo's ``geom_xpos``) and its box in
-    the world: ``center`` (G, 3), ``axes`` (G, 3, 3), whose columns are the box's axes (a plane's
-    third column is its normal, its centre a point on it), and ``extent`` (G, 3), the half-sizes
-    of the world-axis-aligned box around it."""
+def geom_boxes(bm, xpos, xmat, center, axes, extent):  # pragma: no cover - compiled
+    """Each bounded geom's box in the world: ``center`` (G, 3), ``axes`` (G, 3, 3), whose columns
+    are the box's axes (a plane's third column is its normal, its centre a point on it), and
+    ``extent`` (G, 3), the half-sizes of the world-axis-aligned box around it."""
     for g in range(bm.geom_body.shape[0]):
         b = bm.geom_body[g]
         for r in range(3):
@@ -353,7 +357,6 @@ def geom_boxes(bm, xpos, xmat, origin, center, axes, extent):  # pragma: no cove
             v = xpos[b, r]
             for c in range(3):
                 v += xmat[b, r, c] * bm.geom_pos[g, c]
-            origin[g, r] = v
             if bm.kind[g] == 0:  # BOX: the box's centre is offset in the geom's frame
                 for c in range(3):
                     v += axes[g, r, c] * bm.box_center[g, c]
@@ -375,22 +378,10 @@ def _axis_gap(half, axes, g1, g2, d0, d1, d2, u0, u1, u2):  # pragma: no cover -
 
 
 @inline
-def _boxes_apart(half, radius, center, axes, extent, g1, g2, margin):  # pragma: no cover - compiled
-    """Whether the two geoms' boxes are provably more than ``margin`` apart: their bounding
-    spheres, their world-aligned boxes, then each of the separating-axis test's 15 axes (a gap
-    along any unit direction bounds the distance from below), cheapest first, stopping at the
-    first that proves it."""
-    d0 = center[g2, 0] - center[g1, 0]
-    d1 = center[g2, 1] - center[g1, 1]
-    d2 = center[g2, 2] - center[g1, 2]
-    if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radius[g1] - radius[g2] > margin:
-        return True
-    if abs(d0) - extent[g1, 0] - extent[g2, 0] > margin:
-        return True
-    if abs(d1) - extent[g1, 1] - extent[g2, 1] > margin:
-        return True
-    if abs(d2) - extent[g1, 2] - extent[g2, 2] > margin:
-        return True
+def _axes_apart(half, axes, g1, g2, d0, d1, d2, margin):  # pragma: no cover - compiled
+    """Whether a separating axis of the two geoms' boxes (d: centre 1 to centre 2) shows them
+    more than ``margin`` apart: the 6 face axes, then the 9 edge-edge axes, stopping at the first
+    that proves it (a gap along any unit direction bounds the distance from below)."""
     for i in range(3):
         if _axis_gap(half, axes, g1, g2, d0, d1, d2, axes[g1, 0, i], axes[g1, 1, i], axes[g1, 2, i]) > margin:
             return True
@@ -431,8 +422,7 @@ def certify_rows(bm, states, codes):  # pragma: no cover - compiled
     qpos = bm.qpos.copy()
     xpos, xmat = np.empty((nbody, 3)), np.empty((nbody, 3, 3))
     center, axes, extent = np.empty((ngeom, 3)), np.empty((ngeom, 3, 3)), np.empty((ngeom, 3))
-    origin = np.empty((ngeom, 3))
-    half, radius, kind, margin, rule = bm.box_half, bm.box_radius, bm.kind, bm.margin, bm.rule
+    half, kind, margin, rule = bm.box_half, bm.kind, bm.margin, bm.rule
     first, second, reach2 = bm.first, bm.second, bm.reach2
     npairs = first.shape[0]
     last = 0
@@ -440,7 +430,7 @@ def certify_rows(bm, states, codes):  # pragma: no cover - compiled
         for k in range(bm.qpos_adr.shape[0]):
             qpos[bm.qpos_adr[k]] = states[n, k]
         forward_kinematics(bm, qpos, xpos, xmat)
-        geom_boxes(bm, xpos, xmat, origin, center, axes, extent)
+        geom_boxes(bm, xpos, xmat, center, axes, extent)
         code = 0
         for q in range(npairs):
             # the pair that stopped the last state's proof first (neighbouring states of a
@@ -465,7 +455,7 @@ def certify_rows(bm, states, codes):  # pragma: no cover - compiled
                     abs(d0) - extent[g1, 0] - extent[g2, 0] > m
                     or abs(d1) - extent[g1, 1] - extent[g2, 1] > m
                     or abs(d2) - extent[g1, 2] - extent[g2, 2] > m
-                    or _boxes_apart(half, radius, center, axes, extent, g1, g2, m)
+                    or _axes_apart(half, axes, g1, g2, d0, d1, d2, m)
                 )
             if not apart:
                 code = -1

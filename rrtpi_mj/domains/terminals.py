@@ -709,22 +709,16 @@ class GeomTerminals(TerminalDetector):
                 geom.margin = max(self.clearance, own_margin[geom.name])
         # The robot x hazard pairs that MuJoCo's broad phase (bitmasks, the parent filter) would
         # produce in the twin, by body pair.
-        weld = model.body_weldid
-        weld_parent = weld[model.body_parentid[weld]]
         ids = {n: model.geom(n).id for n in (*self.robot_geoms, *self.hazard_geoms)}
 
         def body_of(name: str) -> int:
             return int(model.geom_bodyid[ids[name]])
 
-        def filtered(b1: int, b2: int) -> bool:
-            w1, w2 = int(weld[b1]), int(weld[b2])
-            return w1 == w2 or (w1 != 0 and w2 != 0 and (w1 == weld_parent[b2] or w2 == weld_parent[b1]))
-
         dynamic: dict[tuple[int, int], set[frozenset[str]]] = {}
         for r in robot_only:
             for h in obstacles:
                 b1, b2 = body_of(r), body_of(h)
-                if not filtered(b1, b2):
+                if not geom_bounds.filters_body_pair(model, b1, b2):
                     dynamic.setdefault((min(b1, b2), max(b1, b2)), set()).add(frozenset((r, h)))
         wanted = {frozenset((p.geom1, p.geom2)) for p in pairs}
         broad: set[frozenset[str]] = set()
