@@ -141,9 +141,10 @@ class EnvelopeRegressor(RegressorMixin, BaseEstimator):  # type: ignore[misc]
         points = np.ascontiguousarray(self._embed(np.asarray(X, dtype=float).reshape(-1, self.n_features_in_)))
         return self._neighbours(points, int(min(self.n_neighbors, len(self.targets_))))
 
+    def envelope(self, dist: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """(n,) the envelope over given neighbours: ``neighbours``' (n, k) distances and indices."""
+        return np.max(self.targets_[idx] - self.penalty * dist, axis=1)
+
     def predict(self, X: np.ndarray) -> np.ndarray:
         """(n,) the envelope at the (n, d) query points."""
-        points = np.ascontiguousarray(self._embed(np.asarray(X, dtype=float).reshape(-1, self.n_features_in_)))
-        k = int(min(self.n_neighbors, len(self.targets_)))
-        dist, idx = self._neighbours(points, k)
-        return np.max(self.targets_[idx] - self.penalty * dist, axis=1)
+        return self.envelope(*self.neighbours(X))

@@ -304,7 +304,7 @@ class _EnvelopeRegression(_Regression):
         return self.template.with_targets(targets)
 
     def predict(self, estimator: Any) -> tuple[np.ndarray, np.ndarray]:
-        values = np.max(estimator.targets_[self.idx] - estimator.penalty * self.dist, axis=1)
+        values = estimator.envelope(self.dist, self.idx)
         n = len(self.states)
         return values[:n], values[n:]
 
