@@ -138,3 +138,45 @@ def test_the_command_line_offers_the_kinematic_controller_to_every_arm():
         assert args.controller == "kinematic" and args.resolution == 0.01
     with pytest.raises(SystemExit):
         parser.parse_args(["run", "puddle", "--resolution", "0.01"])  # the point mass checks its chord exactly
+
+
+def test_a_plan_checks_the_chords_between_physics_substeps():
+    """A coarse servo (4 physics steps per 0.3 rad) jumps a short rod over the thin wall between
+    two substeps: growth (``extend``) checks the substeps only and sees no hazard; a plan's
+    ``extend_motions`` checks the chords at ``plan_resolution`` too and stops in the wall, where a
+    brute-force sampling of the chords (every 1e-4 rad) finds the first contact."""
+    xml = ROD.replace('fromto="0.6 0 0 1.0 0 0"', 'fromto="0.9 0 0 1.0 0 0"')
+    arm = MjcfArm(
+        mujoco.MjSpec.from_string(xml),
+        joints=["hinge"],
+        site="tip",
+        hazards=["wall"],
+        target=(0.0, -1.0, 0.0),
+        target_radius=0.05,
+        start=(0.0,),
+        controller="pd",
+        step=0.3,
+        horizon=4,
+    )
+    assert arm.plan_resolution == RESOLUTION
+    start, aim = np.zeros((1, 1)), np.array([[0.3]])
+    substeps = arm.motion(start[0], aim[0], np.random.default_rng(0))[:, 0]
+    assert np.diff(substeps).max() > 0.1  # the servo's substeps are far apart...
+    codes = arm.classify(substeps[:, None])
+    assert not np.any(codes == Terminal.HAZARD)  # ...and none of them is in the wall
+    grown = arm.extend(start, aim, np.random.default_rng(0))
+    assert grown.terminal[0] == Terminal.NONE
+    planned, motions = arm.extend_motions(start, aim, np.random.default_rng(0))
+    assert planned.terminal[0] == Terminal.HAZARD and planned.valid[0]
+    dense = np.concatenate([np.arange(a, b, 1e-4) for a, b in zip(substeps[:-1], substeps[1:], strict=True)])
+    first = dense[np.argmax(arm.classify(dense[:, None]) == Terminal.HAZARD)]
+    assert arm.classify(planned.next_states)[0] == Terminal.HAZARD
+    assert first - 1e-4 <= planned.next_states[0, 0] <= first + RESOLUTION
+    assert motions[0][-1, 0] == pytest.approx(planned.next_states[0, 0])
+    # a kinematic step checked at the plan's resolution has no chord to check: extend_motions is extend
+    kin = _rod(RESOLUTION)
+    rng = np.random.default_rng(1)
+    states, targets = rng.uniform(-2, 2, (40, 1)), rng.uniform(-2, 2, (40, 1))
+    a, b = kin.extend(states, targets, rng), kin.extend_motions(states, targets, rng)[0]
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)

@@ -295,6 +295,9 @@ class MjcfArm(Robot):
         self.step_unit = "m" if self.controller_name == "mink" else self.joints.unit
         self.joint_step = self.DEFAULT_STEPS["pd"] if self.controller_name == "mink" else self.step
         self.min_move = MIN_MOVE
+        # a plan's chords between physics substeps are checked at the kinematic resolution
+        kinematic = isinstance(self.controller, KinematicController) and self.controller.resolution
+        self.plan_resolution = float(kinematic) if kinematic else self.RESOLUTION
 
     # -- command line -----------------------------------------------------------------------------
 

@@ -266,6 +266,9 @@ class Reacher(Robot):
         self.step_unit = "m" if self.controller_name == "mink" else "rad"
         self.joint_step = PD_STEP if self.controller_name == "mink" else self.step
         self.min_move = MIN_MOVE
+        # a plan's chords between physics substeps are checked at the kinematic resolution
+        kinematic = isinstance(self.controller, KinematicController) and self.controller.resolution
+        self.plan_resolution = float(kinematic) if kinematic else RESOLUTION
 
     def _kinematics(self, model: mujoco.MjModel) -> None:
         """The joint group and the links' offsets from the model (for the reach annulus)."""

@@ -132,6 +132,11 @@ class Robot(Domain):
     hazard_reward: float
     #: the reward model and the RRTPI settings it recommends (rrtpi_mj.mdp)
     mdp: MDP = CONTROL
+    #: a plan's chord check (``extend_motions``): where two consecutive substeps of a motion are
+    #: farther apart than this (state units), the straight chord between them is checked at
+    #: this resolution too, so that a plan never passes through a hazard thinner than a physics
+    #: substep (None: no chord check; the point mass's regions are exact on chords already)
+    plan_resolution: float | None = None
     #: the default limits of timed trajectories (``Plan.trajectory``): the largest absolute velocity
     #: (state units per second) and acceleration (per second squared) of each planning
     #: coordinate, one number for all or one per coordinate. MJCF has no velocity limits, so
@@ -593,6 +598,8 @@ class Robot(Domain):
         ``Domain.extend_motions``): the motion clipped into the bounds as ``extend`` tests it,
         ending at its first terminal state (wrapped coordinates not normalised)."""
         out, path, stop = self._simulate(states, targets, rng, noise)
+        if self.plan_resolution is not None:
+            out, stop = self._check_chords(states, out, path, stop, self.plan_resolution)
         motions = []
         for i, (ok, segment) in enumerate(zip(out.valid, stop.segment, strict=True)):
             if not ok:
@@ -624,6 +631,51 @@ class Robot(Domain):
         next_states = self.space.normalize(np.clip(stop.next_states, *self._free_bounds))
         valid = ~diverged & inside & (self.space.distance(states, next_states) >= self.min_move)
         return Transition(next_states, self.reward_of(stop.codes), stop.codes, valid, diverged), path, stop
+
+    def _check_chords(
+        self, states: np.ndarray, out: Transition, path: np.ndarray, stop: Stop, resolution: float
+    ) -> tuple[Transition, Stop]:
+        """A plan's motions with their chords checked (see ``plan_resolution``): each chord
+        between two substeps longer than ``resolution`` is sampled at that spacing (the
+        substeps excluded) up to where the motion stopped, and a motion whose chord holds a
+        hazard stops at the first such state, a HAZARD (a plan drops a leg that enters one, so
+        no state of a kept plan lies off the controller's own substeps)."""
+        n, k = path.shape[:2]
+        ends = np.where(stop.segment >= 0, stop.segment + 1, k - 1)
+        steps = np.linalg.norm(np.diff(path, axis=1), axis=2)  # (n, k - 1)
+        inner = np.maximum(np.ceil(steps / resolution - 1e-9).astype(np.int64) - 1, 0)
+        inner[np.arange(k - 1)[None, :] >= ends[:, None]] = 0  # chords after the motion's end
+        inner[~np.asarray(out.valid, dtype=bool)] = 0
+        if not inner.any():
+            return out, stop
+        rows, chords = np.nonzero(inner)
+        counts = inner[rows, chords]
+        row_of, chord_of = np.repeat(rows, counts), np.repeat(chords, counts)
+        # the j-th of c inner points of a chord lies at (j + 1) / (c + 1) along it
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        j = np.arange(len(row_of)) - first
+        frac = ((j + 1) / (np.repeat(counts, counts) + 1))[:, None]
+        points = path[row_of, chord_of] + frac * (path[row_of, chord_of + 1] - path[row_of, chord_of])
+        hazard = np.asarray(self.classify(np.clip(points, *self._free_bounds))) == _HAZARD
+        if not hazard.any():
+            return out, stop
+        next_states, codes, segments = stop.next_states.copy(), stop.codes.copy(), stop.segment.copy()
+        hit = np.flatnonzero(hazard)
+        # the first hazard point of each row (points are in row, chord, fraction order)
+        rows_hit, at = np.unique(row_of[hit], return_index=True)
+        first_hit = hit[at]
+        next_states[rows_hit] = points[first_hit]
+        codes[rows_hit] = _HAZARD
+        segments[rows_hit] = chord_of[first_hit]
+        stop = Stop(next_states, codes, segments)
+        moved = self.space.normalize(np.clip(next_states[rows_hit], *self._free_bounds))
+        new_next = np.asarray(out.next_states, dtype=float).copy()
+        new_next[rows_hit] = moved
+        terminal, valid = np.asarray(out.terminal).copy(), np.asarray(out.valid, dtype=bool).copy()
+        terminal[rows_hit] = _HAZARD
+        valid[rows_hit] &= self.space.distance(states[rows_hit], moved) >= self.min_move
+        out = Transition(new_next, self.reward_of(terminal), terminal, valid, out.diverged)
+        return out, stop
 
     #: how far (in steps) a motion may stray past a bound before the extension is refused
     BOUNDS_SLACK: ClassVar[float] = 0.01
