@@ -8,8 +8,11 @@ controller in turn, interleaved, so that a load on the shared machine hits them 
 controller's figure is its best try. Nodes per second are the tree's nodes over ConstructRRST's
 seconds (``history[0].rrst_seconds``); the seconds inside ``Robot.extend`` (the local controller
 and the terminal detector) are timed apart, so the table also shows what the rest of the loop
-(nearest-node index, rounds, bookkeeping) costs. Writes OUT.md and OUT.json. A measurement, not
-a test.
+(nearest-node index, rounds, bookkeeping) costs. ``--free-detector`` adds, for each controller,
+a row grown with the terminal detector's ``stop`` replaced by one that finds nothing (no
+substep checked; the tree is then not the robot's): what growth would be with a detector that
+cost nothing, the bound on what a faster detector can give. Writes OUT.md and OUT.json. A
+measurement, not a test.
 """
 
 from __future__ import annotations
@@ -21,8 +24,22 @@ import platform
 import time
 from pathlib import Path
 
+import numpy as np
+
 from rrtpi_mj import RRTPI
 from rrtpi_mj.domains import Jaco
+from rrtpi_mj.domains.terminals import Stop
+
+
+def free_detector(robot: Jaco) -> Jaco:
+    """``robot`` with a terminal detector whose ``stop`` checks nothing (every motion runs to its end)."""
+
+    def stop(path: np.ndarray) -> Stop:
+        path = np.asarray(path, dtype=float)
+        return Stop(path[:, -1].copy(), np.zeros(len(path), dtype=np.int8), np.full(len(path), -1))
+
+    robot.terminals.stop = stop  # type: ignore[method-assign]
+    return robot
 
 
 def grow(robot: Jaco, samples: int, seed: int) -> dict[str, float]:
@@ -61,11 +78,18 @@ def main() -> None:
     parser.add_argument(
         "--resolutions", type=float, nargs="+", default=[0.02, 0.05], help="kinematic resolutions (the default first)"
     )
+    parser.add_argument("--free-detector", action="store_true",
+                        help="also grow each controller with a detector that checks nothing (a bound)")
     parser.add_argument("--out", type=Path, default=Path("docs/results/kinematic_growth"))
     args = parser.parse_args()
     robots = {"pd": Jaco.preset(args.preset, controller="pd")}
     for res in args.resolutions:
         robots[f"kinematic, resolution {res:g} rad"] = Jaco.preset(args.preset, controller="kinematic", resolution=res)
+    if args.free_detector:
+        robots["pd, detector checking nothing"] = free_detector(Jaco.preset(args.preset, controller="pd"))
+        robots[f"kinematic, resolution {args.resolutions[0]:g} rad, detector checking nothing"] = free_detector(
+            Jaco.preset(args.preset, controller="kinematic", resolution=args.resolutions[0])
+        )
     for robot in robots.values():
         robot.goal_states()  # found once by IK, outside the timing
     started = time.time()
@@ -78,12 +102,14 @@ def main() -> None:
                   flush=True)
     best = {name: max(rows, key=lambda r: r["nodes_per_s"]) for name, rows in tries.items()}
     pd = best["pd"]
+    flag = " --free-detector" if args.free_detector else ""
     lines = [
         f"# Tree growth on the Jaco ({args.preset}): kinematic against pd\n",
         f"Measured {time.strftime('%Y-%m-%d')} on {platform.node() or 'this machine'} ({os.cpu_count()} cores, shared "
         f"with other jobs: read the seconds as rough, the ratios as measured side by side), "
         f"{time.time() - started:.0f} s in all, by `python scripts/kinematic_growth.py --preset {args.preset} "
-        f"--samples {args.samples} --tries {args.tries}`. One ConstructRRST tree of {args.samples} nodes per try and "
+        f"--samples {args.samples} --tries {args.tries}{flag}`. One ConstructRRST tree of {args.samples} nodes per "
+        "try and "
         f"controller (seeds 0 to {args.tries - 1}), interleaved; each row is the controller's best try.\n",
         "| controller | nodes/s | speed-up over pd | us per extension (controller + detector) | speed-up over pd "
         "| extend s | rest of the "
