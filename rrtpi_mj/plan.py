@@ -477,10 +477,13 @@ class _Simulator:
 
     def _spans(self, rows: np.ndarray, ok: bool) -> None:
         """Record each row's current leg as run (``ok``: it arrived)."""
-        for row, k, first, steps in zip(
-            rows.tolist(), self.k[rows].tolist(), self.first[rows].tolist(), self.steps[rows].tolist(), strict=True
-        ):
-            self._job_of(row).spans[self.local[row]].append((k, first, steps, ok))
+        if not len(rows):
+            return
+        jobs = self._jobs_of(rows)
+        locals_, ks = self.local[rows].tolist(), self.k[rows].tolist()
+        firsts, steps_ = self.first[rows].tolist(), self.steps[rows].tolist()
+        for job, local, k, first, steps in zip(jobs, locals_, ks, firsts, steps_, strict=True):
+            job.spans[local].append((k, first, steps, ok))
 
     def _close(self, rows: np.ndarray, ok: bool) -> np.ndarray:
         """End each row's current leg (arrived if ``ok``); the rows that go on to their next aim."""
@@ -532,11 +535,15 @@ class _Simulator:
         out[check] = self.length[rows] + np.maximum(rest, 0.0) > budget + 1e-12 * (1.0 + np.abs(budget))
         return out
 
-    def _job_of(self, row: int) -> _Job:
-        for job in self._jobs:
-            if job.rows[0] <= row <= job.rows[-1]:
-                return job
-        raise AssertionError(f"row {row} belongs to no job")  # pragma: no cover
+    def _jobs_of(self, rows: np.ndarray) -> list[_Job]:
+        """The job of each row (the jobs hold consecutive rows, in pool order)."""
+        firsts = np.array([int(job.rows[0]) for job in self._jobs])
+        at = np.searchsorted(firsts, rows, side="right") - 1
+        jobs = [self._jobs[i] for i in at.tolist()]
+        for job, row in zip(jobs, rows.tolist(), strict=True):
+            if not job.rows[0] <= row <= job.rows[-1]:  # pragma: no cover - the pool's invariant
+                raise AssertionError(f"row {row} belongs to no job")
+        return jobs
 
     def _noise(self, owners: np.ndarray) -> np.ndarray | None:
         """(B, noise_dim) standard normals, each row's from its problem's generator (None: none)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,8 +47,18 @@ class StateSpace:
     @property
     def period(self) -> np.ndarray:
         """(d,) the period of each wrapped coordinate, inf for the others."""
-        span = np.asarray(self.high) - np.asarray(self.low)
-        return np.where(self.wrap, span, np.inf)
+        return self._arrays[4].copy()
+
+    @functools.cached_property
+    def _arrays(self) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What the methods below use on every call, computed once (the space is frozen): whether
+        any coordinate wraps, the wrap mask, low, high, the periods (inf where none) and the
+        periods with 1 where none (finite everywhere: no inf * 0)."""
+        low, high = np.asarray(self.low, dtype=float), np.asarray(self.high, dtype=float)
+        wrap = np.asarray(self.wrap, dtype=bool)
+        wrap = wrap if wrap.shape == low.shape else np.zeros(low.shape, dtype=bool)
+        period = np.where(wrap, high - low, np.inf)
+        return bool(wrap.any()), wrap, low, high, period, np.where(wrap, period, 1.0)
 
     @property
     def volume(self) -> float:
@@ -60,10 +71,10 @@ class StateSpace:
     def difference(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """b - a, with wrapped coordinates taken the short way round, in [-period/2, period/2)."""
         diff = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
-        if any(self.wrap):
-            period = np.where(self.wrap, self.period, 1.0)  # finite everywhere: no inf * 0
+        wraps, wrap, _, _, _, period = self._arrays
+        if wraps:
             wrapped = diff - period * np.floor(diff / period + 0.5)
-            diff = np.where(self.wrap, wrapped, diff)
+            diff = np.where(wrap, wrapped, diff)
         return diff
 
     def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -73,13 +84,13 @@ class StateSpace:
     def normalize(self, states: np.ndarray) -> np.ndarray:
         """Wrapped coordinates mapped back into [low, high); the others are left as they are."""
         states = np.asarray(states, dtype=float)
-        if not any(self.wrap):
+        wraps, wrap, low, high, _, period = self._arrays
+        if not wraps:
             return states
-        low, high = np.asarray(self.low), np.asarray(self.high)
-        wrapped = low + np.mod(states - low, np.where(self.wrap, self.period, 1.0))
+        wrapped = low + np.mod(states - low, period)
         # np.mod of a value just below 0 can round up to a whole period: that is low again.
         wrapped = np.where(wrapped >= high, low, wrapped)
-        return np.where(self.wrap, wrapped, states)
+        return np.where(wrap, wrapped, states)
 
     def clip_bounds(self, slack: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(d,) low and high bounds to clip states into: the box widened by ``slack`` on each side,

@@ -47,6 +47,15 @@ class TestSpaceBasics:
         assert SPACE.low == (0.0, -5.0, -math.pi, 0.0)
         assert SPACE.wrap == (False, False, True, True)
 
+    def test_period_is_a_copy(self):
+        """The space is frozen: changing the array it hands out changes nothing it computes."""
+        space = StateSpace((0.0, -math.pi), (1.0, math.pi), (False, True))
+        before = space.difference(np.array([0.0, 3.0]), np.array([0.5, -3.0]))
+        space.period[:] = 1.0
+        np.testing.assert_array_equal(space.period, [np.inf, TWO_PI])
+        np.testing.assert_array_equal(space.difference(np.array([0.0, 3.0]), np.array([0.5, -3.0])), before)
+        np.testing.assert_allclose(before, [0.5, TWO_PI - 6.0])
+
     def test_default_wrap_is_none(self):
         space = StateSpace((0, 0), (1, 2))
         assert space.wrap == (False, False)

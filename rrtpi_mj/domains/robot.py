@@ -641,8 +641,12 @@ class Robot(Domain):
         hazard stops at the first such state, a HAZARD (a plan drops a leg that enters one, so
         no state of a kept plan lies off the controller's own substeps)."""
         n, k = path.shape[:2]
+        gaps = np.diff(path, axis=1)
+        squared = (gaps * gaps).sum(axis=2)  # (n, k - 1)
+        if not len(squared) or not squared.max() > resolution * resolution:
+            return out, stop  # no chord is longer than the resolution: the usual case
         ends = np.where(stop.segment >= 0, stop.segment + 1, k - 1)
-        steps = np.linalg.norm(np.diff(path, axis=1), axis=2)  # (n, k - 1)
+        steps = np.linalg.norm(gaps, axis=2)
         inner = np.maximum(np.ceil(steps / resolution - 1e-9).astype(np.int64) - 1, 0)
         inner[np.arange(k - 1)[None, :] >= ends[:, None]] = 0  # chords after the motion's end
         inner[~np.asarray(out.valid, dtype=bool)] = 0
