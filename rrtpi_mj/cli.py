@@ -628,6 +628,7 @@ def _run_robot(args: argparse.Namespace, argv: Sequence[str]) -> int:
             progress=bar,
             notify=lambda line: print(line, flush=True),
             on_stop=on_stop,
+            plan_progress=bar.plan,
         )
     except KeyboardInterrupt:
         if stopped:  # in RRTPI's iterations: on_stop said what was saved and how to resume

@@ -77,7 +77,7 @@ from __future__ import annotations
 
 import inspect
 import time
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -88,7 +88,7 @@ from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.rrst import Tree
 from rrtpi_mj.validation import finite_float, generator, positive_int
 
-__all__ = ["Plan", "plan_path", "plan_tree"]
+__all__ = ["Plan", "PlanProgress", "plan_path", "plan_tree"]
 
 _GOAL, _HAZARD = int(Terminal.GOAL), int(Terminal.HAZARD)
 #: the default least gain of a candidate, as a fraction of the tree path's length
@@ -788,6 +788,29 @@ class _Problem:
         return False
 
 
+@dataclass(frozen=True)
+class PlanProgress:
+    """A plan's progress event (the ``progress`` option of ``plan_path`` and ``plan_tree``).
+
+    Attributes:
+        rounds: the rounds done so far, over every start.
+        extensions: the extensions simulated so far, over every start.
+        length: the best plan so far (one that reaches the goal first, then the shortest).
+        reached: whether that plan reaches the goal.
+        phase: always "plan" (RRTPI's own events, ``rrtpi_mj.rrtpi.Progress``, say "rrst" or "fpe").
+    """
+
+    rounds: int
+    extensions: int
+    length: float
+    reached: bool
+    phase: str = "plan"
+
+
+#: seconds between two progress events of a plan (the last one comes when it is done)
+PROGRESS_INTERVAL = 0.1
+
+
 def plan_path(
     domain: Domain,
     tree_path: np.ndarray,
@@ -803,6 +826,7 @@ def plan_path(
     max_rounds: int = 400,
     stall: int = 10,
     spacing: float | None = None,
+    progress: Callable[[PlanProgress], None] | None = None,
 ) -> Plan:
     """Shorten a tree path with real motions of the domain's local controller (see the module).
 
@@ -829,6 +853,8 @@ def plan_path(
             away; at least a quarter of ``domain.policy_radius``). A controller that does not
             move straight in the state space (e.g. one that steers an arm's fingertip) then
             follows the straight line closely.
+        progress: called with a ``PlanProgress`` every PROGRESS_INTERVAL seconds or so while
+            the plan is made, and once when it is done (e.g. to drive a progress bar).
 
     Returns:
         The Plan. Its length is never more than the tree path's executed length when both
@@ -857,6 +883,7 @@ def _plan(
     max_rounds: int,
     stall: int,
     spacing: float | None,
+    progress: Callable[[PlanProgress], None] | None,
 ) -> list[Plan]:
     """``plan_path`` of each tree path with its generator, all planned together (one batched
     ``extend`` per extension for the rows of every plan)."""
@@ -889,6 +916,8 @@ def _plan(
     max_rounds = positive_int(max_rounds, "max_rounds", minimum=0)
     stall = positive_int(stall, "stall")
     fixed_spacing = None if spacing is None else _positive_option(spacing, 0.0, "spacing")
+    if progress is not None and not callable(progress):
+        raise ConfigurationError(f"progress must be a callable taking a PlanProgress, or None; got {progress!r}")
 
     n_goal = int(round(candidates * goal_fraction)) if len(goals) else 0
     # Shortcuts first, so that the plan is tightened in the tree path's own way around the
@@ -905,7 +934,10 @@ def _plan(
     radius = domain.policy_radius
     floor = 0.25 * float(radius) if radius is not None and np.isfinite(radius) and radius > 0 else 0.0
     settings = _Settings(goals, candidates, goal_neighbours, patience, max_rounds, fixed_spacing, floor, size)
-    _drive(sim, {p.index: _planner(sim, p, settings) for p in problems})
+    report = None if progress is None else _reporter(progress, problems, sim)
+    _drive(sim, {p.index: _planner(sim, p, settings) for p in problems}, report)
+    if report is not None:
+        report(final=True)
 
     dt = getattr(getattr(domain, "controller", None), "substep_seconds", None)
     seconds = time.perf_counter() - started
@@ -1004,10 +1036,34 @@ class _Settings:
 _Planner = Generator[_Job, _Runs, None]
 
 
-def _drive(sim: _Simulator, planners: dict[int, _Planner]) -> None:
+def _reporter(
+    progress: Callable[[PlanProgress], None], problems: list[_Problem], sim: _Simulator
+) -> Callable[..., None]:
+    """A function that sends ``progress`` the plans' state, at most every PROGRESS_INTERVAL
+    seconds (and whenever it is called with ``final=True``)."""
+    last = [-np.inf]
+
+    def report(final: bool = False) -> None:
+        now = time.perf_counter()
+        if not final and now - last[0] < PROGRESS_INTERVAL:
+            return
+        last[0] = now
+        chains = [p.chain for p in problems if p.chain is not None]
+        if chains:
+            best = max(chains, key=lambda c: (c.code == _GOAL, -c.length))
+            length, reached = float(best.length), bool(best.code == _GOAL)
+        else:
+            length, reached = float("nan"), False
+        rounds = sum(p.rounds for p in problems)
+        progress(PlanProgress(rounds, int(sim.extensions.sum()), length, reached))
+
+    return report
+
+
+def _drive(sim: _Simulator, planners: dict[int, _Planner], report: Callable[..., None] | None = None) -> None:
     """Run the planners together: every extension of the jobs they have in flight in one batched
     ``extend``; a planner whose job is done gets its outcome and goes on to its next job at once,
-    while the others' jobs run on."""
+    while the others' jobs run on. ``report`` (if any) is called after every step."""
     live: dict[int, _Job] = {}
 
     def resume(index: int, outcome: _Runs | None) -> None:
@@ -1028,6 +1084,8 @@ def _drive(sim: _Simulator, planners: dict[int, _Planner]) -> None:
         for index, job in list(live.items()):
             if job.done:
                 resume(index, job.result())
+        if report is not None:
+            report()
 
 
 def _planner(sim: _Simulator, p: _Problem, settings: _Settings) -> _Planner:

@@ -219,6 +219,48 @@ def test_reacher_plan_on_a_small_tree() -> None:
     assert plan.length >= 0
 
 
+def test_a_plan_reports_its_progress_and_the_last_report_is_the_plan(small_run, monkeypatch) -> None:
+    """Every step may report (the interval set to 0); the extensions counted by a wrapper of
+    ``extend_motions`` are the independent count, and the last report is the plan returned."""
+    import io
+
+    from tqdm import tqdm
+
+    import rrtpi_mj.plan as plan_module
+    from rrtpi_mj.commands.run import ProgressBar
+
+    monkeypatch.setattr(plan_module, "PROGRESS_INTERVAL", 0.0)
+    world = small_run.domain
+    simulated: list[int] = [0]
+    extend_motions = world.extend_motions
+
+    def counted(states, *args, **kwargs):
+        simulated[0] += len(states)
+        return extend_motions(states, *args, **kwargs)
+
+    events: list = []
+    world.extend_motions = counted
+    try:
+        plan = small_run.plan(seed=3, starts=2, progress=events.append)
+    finally:
+        del world.extend_motions
+    assert len(events) >= 2 and all(e.phase == "plan" for e in events)
+    extensions = [e.extensions for e in events]
+    assert extensions == sorted(extensions) and extensions[-1] == simulated[0] == plan.extensions
+    last = events[-1]
+    assert last.reached == plan.reached_goal and last.length == pytest.approx(plan.length)
+    assert last.rounds >= plan.rounds
+    # the command line's bar shows it (a bar that writes to a string instead of a terminal)
+    bar = ProgressBar(1, 10, enabled=False)
+    bar.plan(last)  # a disabled bar ignores it
+    bar.bar = tqdm(total=10, file=io.StringIO())
+    bar.plan(last)
+    assert bar.bar.desc.startswith("plan") and f"{last.extensions} extensions" in bar.bar.postfix
+    bar.close()
+    with pytest.raises(ConfigurationError, match="progress"):
+        small_run.plan(seed=3, progress="yes")
+
+
 def test_plan_options_are_validated() -> None:
     world = small_world("kinematic")
     path = np.array([[2.0, 2.0], [3.0, 3.0]])

@@ -287,6 +287,7 @@ def run_robot(
     progress: Callable[[Any], None] | None = None,
     notify: Callable[[str], None] | None = None,
     on_stop: Callable[[StoppedRun], None] | None = None,
+    plan_progress: Callable[[Any], None] | None = None,
 ) -> RunOutcome:
     """Run RRTPI on ``spec``'s robot and write the run directory ``out``, saving each finished iteration.
 
@@ -310,6 +311,8 @@ def run_robot(
         notify: receives one line before the iterations start when a run is resumed.
         on_stop: called with a ``StoppedRun`` when an exception (KeyboardInterrupt included)
             stops the iterations, after ``out`` is left consistent; the exception then propagates.
+        plan_progress: receives the plan's ``rrtpi_mj.plan.PlanProgress`` events (e.g.
+            ``ProgressBar.plan``).
 
     Returns:
         The outcome: the Result, its rollout and plan, metrics.json and the files written.
@@ -336,7 +339,7 @@ def run_robot(
             out = check_output_dir(out, force=True)
             stack.enter_context(run_lock(out))
             saved = read_checkpoint(out)
-        return _run_locked(spec, options, out, force, saved, argv, progress, notify, on_stop, stack)
+        return _run_locked(spec, options, out, force, saved, argv, progress, notify, on_stop, stack, plan_progress)
 
 
 def _run_locked(
@@ -350,6 +353,7 @@ def _run_locked(
     notify: Callable[[str], None] | None,
     on_stop: Callable[[StoppedRun], None] | None,
     stack: contextlib.ExitStack,
+    plan_progress: Callable[[Any], None] | None = None,
 ) -> RunOutcome:
     from rrtpi_mj.checkpoint import (
         CHECKPOINT,
@@ -430,7 +434,7 @@ def _run_locked(
         raise
     wall = time.perf_counter() - started
     rollout = result.rollout(seed=options.seed)
-    plan = result.plan(seed=options.seed)
+    plan = result.plan(seed=options.seed, progress=plan_progress)
     trajectory, execution, why_not = timed_plan(world, plan)
     own = spec.own_model
     # your own model replaces the preset's robot whole: no preset is left to name
@@ -577,6 +581,18 @@ class ProgressBar:
             self.bar.update((event.iteration - 1) * self.samples + event.done - self.bar.n)
         else:
             self.bar.set_postfix_str(f"last FPE: {event.done} regressions", refresh=False)
+
+    def plan(self, event: Any) -> None:
+        """Show the plan's progress (an ``rrtpi_mj.plan.PlanProgress``) on the finished bar: its
+        rounds, extensions and best length so far."""
+        if self.bar.disable:
+            return
+        if self.bar.desc != "plan":
+            self.bar.set_description("plan", refresh=False)
+        where = "" if event.reached else ", not in the goal yet"
+        self.bar.set_postfix_str(
+            f"{event.rounds} rounds, {event.extensions} extensions, best {event.length:.4g}{where}", refresh=True
+        )
 
     def close(self) -> None:
         """Close the bar (idempotent)."""
