@@ -538,12 +538,11 @@ class _Simulator:
     def _jobs_of(self, rows: np.ndarray) -> list[_Job]:
         """The job of each row (the jobs hold consecutive rows, in pool order)."""
         firsts = np.array([int(job.rows[0]) for job in self._jobs])
+        lasts = np.array([int(job.rows[-1]) for job in self._jobs])
         at = np.searchsorted(firsts, rows, side="right") - 1
-        jobs = [self._jobs[i] for i in at.tolist()]
-        for job, row in zip(jobs, rows.tolist(), strict=True):
-            if not job.rows[0] <= row <= job.rows[-1]:  # pragma: no cover - the pool's invariant
-                raise AssertionError(f"row {row} belongs to no job")
-        return jobs
+        if np.any(at < 0) or np.any(rows > lasts[at]):  # pragma: no cover - the pool's invariant
+            raise AssertionError(f"rows {rows[(at < 0) | (rows > lasts[at])]} belong to no job")
+        return [self._jobs[i] for i in at.tolist()]
 
     def _noise(self, owners: np.ndarray) -> np.ndarray | None:
         """(B, noise_dim) standard normals, each row's from its problem's generator (None: none)."""
@@ -573,13 +572,9 @@ class _Simulator:
         self.state[moved] = ends
         self.code[moved] = np.asarray(out.terminal)[valid]
         self.steps[moved] += 1
-        jobs = iter(self._jobs)
-        job = next(jobs)
-        for i, j in enumerate(np.flatnonzero(valid).tolist()):
-            row = int(rows[j])
-            while row > job.rows[-1]:  # rows and jobs are both in pool order
-                job = next(jobs)
-            local = row - int(job.rows[0])
+        for i, (j, job, local) in enumerate(
+            zip(np.flatnonzero(valid).tolist(), self._jobs_of(moved), self.local[moved].tolist(), strict=True)
+        ):
             job.trace[local].append(ends[i])
             job.motions[local].append(moves[j])
         gap = self.space.distance(ends, aims[valid])

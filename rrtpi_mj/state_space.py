@@ -4,12 +4,24 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from rrtpi_mj.errors import ConfigurationError
 
 __all__ = ["StateSpace"]
+
+
+class _Arrays(NamedTuple):
+    """What a StateSpace's methods use on every call, computed once (the space is frozen)."""
+
+    wraps: bool  # whether any coordinate wraps
+    wrap: np.ndarray  # (d,) the wrap mask
+    low: np.ndarray
+    high: np.ndarray
+    period: np.ndarray  # (d,) the period of a wrapped coordinate, inf for the others
+    period_or_one: np.ndarray  # the same with 1 for the others (finite everywhere: no inf * 0)
 
 
 @dataclass(frozen=True)
@@ -47,18 +59,14 @@ class StateSpace:
     @property
     def period(self) -> np.ndarray:
         """(d,) the period of each wrapped coordinate, inf for the others."""
-        return self._arrays[4].copy()
+        return self._arrays.period.copy()
 
     @functools.cached_property
-    def _arrays(self) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """What the methods below use on every call, computed once (the space is frozen): whether
-        any coordinate wraps, the wrap mask, low, high, the periods (inf where none) and the
-        periods with 1 where none (finite everywhere: no inf * 0)."""
+    def _arrays(self) -> _Arrays:
         low, high = np.asarray(self.low, dtype=float), np.asarray(self.high, dtype=float)
-        wrap = np.asarray(self.wrap, dtype=bool)
-        wrap = wrap if wrap.shape == low.shape else np.zeros(low.shape, dtype=bool)
+        wrap = np.asarray(self.wrap, dtype=bool)  # (d,): __post_init__ made it one per coordinate
         period = np.where(wrap, high - low, np.inf)
-        return bool(wrap.any()), wrap, low, high, period, np.where(wrap, period, 1.0)
+        return _Arrays(bool(wrap.any()), wrap, low, high, period, np.where(wrap, period, 1.0))
 
     @property
     def volume(self) -> float:
@@ -71,10 +79,11 @@ class StateSpace:
     def difference(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """b - a, with wrapped coordinates taken the short way round, in [-period/2, period/2)."""
         diff = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
-        wraps, wrap, _, _, _, period = self._arrays
-        if wraps:
+        arrays = self._arrays
+        if arrays.wraps:
+            period = arrays.period_or_one
             wrapped = diff - period * np.floor(diff / period + 0.5)
-            diff = np.where(wrap, wrapped, diff)
+            diff = np.where(arrays.wrap, wrapped, diff)
         return diff
 
     def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -84,13 +93,14 @@ class StateSpace:
     def normalize(self, states: np.ndarray) -> np.ndarray:
         """Wrapped coordinates mapped back into [low, high); the others are left as they are."""
         states = np.asarray(states, dtype=float)
-        wraps, wrap, low, high, _, period = self._arrays
-        if not wraps:
+        arrays = self._arrays
+        if not arrays.wraps:
             return states
-        wrapped = low + np.mod(states - low, period)
+        low = arrays.low
+        wrapped = low + np.mod(states - low, arrays.period_or_one)
         # np.mod of a value just below 0 can round up to a whole period: that is low again.
-        wrapped = np.where(wrapped >= high, low, wrapped)
-        return np.where(wrap, wrapped, states)
+        wrapped = np.where(wrapped >= arrays.high, low, wrapped)
+        return np.where(arrays.wrap, wrapped, states)
 
     def clip_bounds(self, slack: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(d,) low and high bounds to clip states into: the box widened by ``slack`` on each side,

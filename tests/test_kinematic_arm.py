@@ -36,18 +36,19 @@ ROD = """
 """
 
 
-def _rod(resolution: float) -> MjcfArm:
+def _rod(resolution: float | None = None, xml: str = ROD, **options) -> MjcfArm:
+    """The rod arm: kinematic at ``resolution`` by default, or another controller's ``options``."""
+    options = options or {"controller": "kinematic", "resolution": resolution}
     return MjcfArm(
-        mujoco.MjSpec.from_string(ROD),
+        mujoco.MjSpec.from_string(xml),
         joints=["hinge"],
         site="tip",
         hazards=["wall"],
         target=(0.0, -1.0, 0.0),
         target_radius=0.05,
         start=(0.0,),
-        controller="kinematic",
         step=0.3,
-        resolution=resolution,
+        **options,
     )
 
 
@@ -145,19 +146,7 @@ def test_a_plan_checks_the_chords_between_physics_substeps():
     two substeps: growth (``extend``) checks the substeps only and sees no hazard; a plan's
     ``extend_motions`` checks the chords at ``plan_resolution`` too and stops in the wall, where a
     brute-force sampling of the chords (every 1e-4 rad) finds the first contact."""
-    xml = ROD.replace('fromto="0.6 0 0 1.0 0 0"', 'fromto="0.9 0 0 1.0 0 0"')
-    arm = MjcfArm(
-        mujoco.MjSpec.from_string(xml),
-        joints=["hinge"],
-        site="tip",
-        hazards=["wall"],
-        target=(0.0, -1.0, 0.0),
-        target_radius=0.05,
-        start=(0.0,),
-        controller="pd",
-        step=0.3,
-        horizon=4,
-    )
+    arm = _rod(xml=ROD.replace('fromto="0.6 0 0 1.0 0 0"', 'fromto="0.9 0 0 1.0 0 0"'), controller="pd", horizon=4)
     assert arm.plan_resolution == RESOLUTION
     start, aim = np.zeros((1, 1)), np.array([[0.3]])
     substeps = arm.motion(start[0], aim[0], np.random.default_rng(0))[:, 0]

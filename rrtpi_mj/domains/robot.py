@@ -640,16 +640,17 @@ class Robot(Domain):
         substeps excluded) up to where the motion stopped, and a motion whose chord holds a
         hazard stops at the first such state, a HAZARD (a plan drops a leg that enters one, so
         no state of a kept plan lies off the controller's own substeps)."""
-        n, k = path.shape[:2]
+        k = path.shape[1]
         gaps = np.diff(path, axis=1)
         squared = (gaps * gaps).sum(axis=2)  # (n, k - 1)
         if not len(squared) or not squared.max() > resolution * resolution:
             return out, stop  # no chord is longer than the resolution: the usual case
         ends = np.where(stop.segment >= 0, stop.segment + 1, k - 1)
-        steps = np.linalg.norm(gaps, axis=2)
+        steps = np.sqrt(squared)  # each chord's length
         inner = np.maximum(np.ceil(steps / resolution - 1e-9).astype(np.int64) - 1, 0)
+        valid = np.asarray(out.valid, dtype=bool)
         inner[np.arange(k - 1)[None, :] >= ends[:, None]] = 0  # chords after the motion's end
-        inner[~np.asarray(out.valid, dtype=bool)] = 0
+        inner[~valid] = 0
         if not inner.any():
             return out, stop
         rows, chords = np.nonzero(inner)
@@ -675,7 +676,7 @@ class Robot(Domain):
         moved = self.space.normalize(np.clip(next_states[rows_hit], *self._free_bounds))
         new_next = np.asarray(out.next_states, dtype=float).copy()
         new_next[rows_hit] = moved
-        terminal, valid = np.asarray(out.terminal).copy(), np.asarray(out.valid, dtype=bool).copy()
+        terminal, valid = np.asarray(out.terminal).copy(), valid.copy()
         terminal[rows_hit] = _HAZARD
         valid[rows_hit] &= self.space.distance(states[rows_hit], moved) >= self.min_move
         out = Transition(new_next, self.reward_of(terminal), terminal, valid, out.diverged)
