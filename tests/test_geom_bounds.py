@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from rrtpi_mj.compiled import geom_bounds
+from rrtpi_mj.compiled import compile_all, geom_bounds
 from rrtpi_mj.domains.joints import JointGroup
 from rrtpi_mj.domains.terminals import GeomTerminals
 
@@ -148,6 +148,59 @@ def test_stop_with_the_first_pass_is_stop_without_it(det) -> None:
     for a, b in zip(fast, slow, strict=True):
         np.testing.assert_array_equal(a, b)
     assert np.any(slow.codes == 2) and np.any((slow.segment >= 0) & (slow.segment < 23))
+
+
+def test_certify_ahead_scans_each_motion_only_as_far_as_its_next_uncertain_substeps(det) -> None:
+    """Against ``certify_rows`` state by state and a plain scan written here: the codes it
+    writes, the uncertain substeps it picks, and where it stops (at a proved goal, after the
+    chunk's last uncertain substep, or at the motion's end); substeps already scanned keep
+    their codes and are not scanned again."""
+    paths = _states(det, 40, 6).reshape(40, 25, -1)[:, 1:]
+    truth = det._certified(paths.reshape(-1, paths.shape[2])).reshape(paths.shape[:2])
+    assert np.any(truth == geom_bounds.UNCERTAIN) and np.any(truth == 0)
+    rows = np.arange(0, 40, 2)  # every other motion: the others must stay untouched
+    codes = np.full(truth.shape, geom_bounds.UNSCANNED, dtype=np.int8)
+    scanned = np.zeros(40, dtype=np.int64)
+    scanned[rows[::3]] = 5  # some motions resume mid-way
+    codes[rows[::3], :5] = truth[rows[::3], :5]
+    picks = np.empty((len(rows), 3), dtype=np.int64)
+    geom_bounds.certify_ahead(det.bounds, np.ascontiguousarray(paths), rows, scanned, codes, picks)
+    for r in range(40):
+        if r not in rows:
+            assert scanned[r] == 0 and np.all(codes[r] == geom_bounds.UNSCANNED)
+    for i, r in enumerate(rows):
+        j, expected = (5 if r in rows[::3] else 0), []
+        while j < truth.shape[1] and len(expected) < 3:
+            j += 1
+            if truth[r, j - 1] == geom_bounds.UNCERTAIN:
+                expected.append(j - 1)
+            elif truth[r, j - 1] > 0:
+                break
+        assert scanned[r] == j
+        np.testing.assert_array_equal(codes[r, :j], truth[r, :j])
+        assert np.all(codes[r, j:] == geom_bounds.UNSCANNED)
+        np.testing.assert_array_equal(picks[i], expected + [-1] * (3 - len(expected)))
+
+
+def test_stop_certifies_little_past_a_motions_first_hazard(det) -> None:
+    """The substeps of a motion beyond the uncertain ones where MuJoCo found its hazard are
+    never certified: motions into the post cost fewer certifications than their substeps."""
+    compile_all()  # (the first compile replaces the module's kernels, and would undo the patch)
+    scanned = []
+    ahead = geom_bounds.certify_ahead
+
+    def counting(bm, paths, rows, done, codes, picks):
+        ahead(bm, paths, rows, done, codes, picks)
+        scanned.append(int((codes != geom_bounds.UNSCANNED).sum()))
+
+    states = _states(det, 60, 4).reshape(60, 25, -1)
+    geom_bounds.certify_ahead = counting
+    try:
+        stop = det.stop(states)
+    finally:
+        geom_bounds.certify_ahead = ahead
+    assert np.any(stop.codes == 2)
+    assert scanned[-1] < 60 * 24
 
 
 def test_self_pairs_and_margins_are_honoured_by_the_boxes() -> None:

@@ -41,7 +41,9 @@ from rrtpi_mj.compiled import inline, jit
 __all__ = [
     "BoundsModel",
     "UNCERTAIN",
+    "UNSCANNED",
     "bounds_model",
+    "certify_ahead",
     "certify_rows",
     "filters_body_pair",
     "forward_kinematics",
@@ -50,6 +52,8 @@ __all__ = [
 
 #: the code of a state whose terminal only MuJoCo's check can tell
 UNCERTAIN = -1
+#: the code of a motion's substep ``certify_ahead`` has not reached yet
+UNSCANNED = -2
 #: metres: a pair is certainly apart only when its distance bound exceeds its margin by this
 #: (far above MuJoCo's convex-collision tolerance, 1e-6 by default)
 TOLERANCE = 1e-5
@@ -413,6 +417,55 @@ def _plane_gap(half, center, axes, box, plane):  # pragma: no cover - compiled
     return height - reach
 
 
+@inline
+def _certify_state(bm, qpos, xpos, xmat, center, axes, extent, last):  # pragma: no cover - compiled
+    """The code of the state already written into ``qpos``: 0 (NONE) or 1 (GOAL) where the boxes
+    prove it, UNCERTAIN (-1) where MuJoCo must tell; and the pair to try first on the next state
+    (the one that stopped this proof, else ``last``)."""
+    half, kind, margin, rule = bm.box_half, bm.kind, bm.margin, bm.rule
+    first, second, reach2 = bm.first, bm.second, bm.reach2
+    npairs = first.shape[0]
+    forward_kinematics(bm, qpos, xpos, xmat)
+    geom_boxes(bm, xpos, xmat, center, axes, extent)
+    for q in range(npairs):
+        # the pair that stopped the last state's proof first (neighbouring states of a
+        # motion fail on the same pair), then the others in order
+        p = last if q == 0 else (q - 1 if q <= last else q)
+        g1, g2 = first[p], second[p]
+        d0 = center[g2, 0] - center[g1, 0]
+        d1 = center[g2, 1] - center[g1, 1]
+        d2 = center[g2, 2] - center[g1, 2]
+        if d0 * d0 + d1 * d1 + d2 * d2 > reach2[p]:  # the bounding spheres: most pairs
+            continue
+        k1, k2 = kind[g1], kind[g2]
+        m = margin[p]
+        if rule[p] != 0:  # FILTER (its sphere test was all) or NEVER
+            apart = False
+        elif k1 == 1:
+            apart = _plane_gap(half, center, axes, g2, g1) > m
+        elif k2 == 1:
+            apart = _plane_gap(half, center, axes, g1, g2) > m
+        else:  # the world-aligned boxes, then the 15 axes
+            apart = (
+                abs(d0) - extent[g1, 0] - extent[g2, 0] > m
+                or abs(d1) - extent[g1, 1] - extent[g2, 1] > m
+                or abs(d2) - extent[g1, 2] - extent[g2, 2] > m
+                or _axes_apart(half, axes, g1, g2, d0, d1, d2, m)
+            )
+        if not apart:
+            return UNCERTAIN, p
+    b = bm.site_body
+    dist2 = 0.0
+    for r in range(3):
+        v = xpos[b, r] - bm.target[r]
+        for c in range(3):
+            v += xmat[b, r, c] * bm.site_pos[c]
+        dist2 += v * v
+    if abs(dist2 - bm.goal[0]) <= bm.goal[1]:
+        return UNCERTAIN, last
+    return (1 if dist2 < bm.goal[0] else 0), last
+
+
 @jit
 def certify_rows(bm, states, codes):  # pragma: no cover - compiled
     """``codes`` (n,) int8 of ``states`` (n, d): 0 (NONE) or 1 (GOAL) where the boxes prove it,
@@ -422,55 +475,48 @@ def certify_rows(bm, states, codes):  # pragma: no cover - compiled
     qpos = bm.qpos.copy()
     xpos, xmat = np.empty((nbody, 3)), np.empty((nbody, 3, 3))
     center, axes, extent = np.empty((ngeom, 3)), np.empty((ngeom, 3, 3)), np.empty((ngeom, 3))
-    half, kind, margin, rule = bm.box_half, bm.kind, bm.margin, bm.rule
-    first, second, reach2 = bm.first, bm.second, bm.reach2
-    npairs = first.shape[0]
     last = 0
     for n in range(states.shape[0]):
         for k in range(bm.qpos_adr.shape[0]):
             qpos[bm.qpos_adr[k]] = states[n, k]
-        forward_kinematics(bm, qpos, xpos, xmat)
-        geom_boxes(bm, xpos, xmat, center, axes, extent)
-        code = 0
-        for q in range(npairs):
-            # the pair that stopped the last state's proof first (neighbouring states of a
-            # motion fail on the same pair), then the others in order
-            p = last if q == 0 else (q - 1 if q <= last else q)
-            g1, g2 = first[p], second[p]
-            d0 = center[g2, 0] - center[g1, 0]
-            d1 = center[g2, 1] - center[g1, 1]
-            d2 = center[g2, 2] - center[g1, 2]
-            if d0 * d0 + d1 * d1 + d2 * d2 > reach2[p]:  # the bounding spheres: most pairs
-                continue
-            k1, k2 = kind[g1], kind[g2]
-            m = margin[p]
-            if rule[p] != 0:  # FILTER (its sphere test was all) or NEVER
-                apart = False
-            elif k1 == 1:
-                apart = _plane_gap(half, center, axes, g2, g1) > m
-            elif k2 == 1:
-                apart = _plane_gap(half, center, axes, g1, g2) > m
-            else:  # the world-aligned boxes, then the 15 axes
-                apart = (
-                    abs(d0) - extent[g1, 0] - extent[g2, 0] > m
-                    or abs(d1) - extent[g1, 1] - extent[g2, 1] > m
-                    or abs(d2) - extent[g1, 2] - extent[g2, 2] > m
-                    or _axes_apart(half, axes, g1, g2, d0, d1, d2, m)
-                )
-            if not apart:
-                code = -1
-                last = p
+        codes[n], last = _certify_state(bm, qpos, xpos, xmat, center, axes, extent, last)
+
+
+@jit
+def certify_ahead(bm, paths, rows, scanned, codes, picks):  # pragma: no cover - compiled
+    """Certify each motion's substeps in order, only as far as its next uncertain ones.
+
+    For each row ``r`` of ``rows``, the substeps ``paths[r, j]`` from ``j = scanned[r]`` on whose
+    ``codes[r, j]`` is ``UNSCANNED`` get their certified code (as ``certify_rows``); the scan
+    stops after the ``picks.shape[1]``-th UNCERTAIN substep met (each one, scanned now or before,
+    is written into that row's line of ``picks``, -1 pads), at a proved terminal (GOAL), or at
+    the motion's end. ``scanned[r]`` becomes the first substep not scanned. So a motion's
+    substeps after the point where MuJoCo's answers may end it are never certified.
+    """
+    nbody = bm.body_parent.shape[0]
+    ngeom = bm.geom_body.shape[0]
+    qpos = bm.qpos.copy()
+    xpos, xmat = np.empty((nbody, 3)), np.empty((nbody, 3, 3))
+    center, axes, extent = np.empty((ngeom, 3)), np.empty((ngeom, 3, 3)), np.empty((ngeom, 3))
+    last = 0
+    k = paths.shape[1]
+    chunk = picks.shape[1]
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        for c in range(chunk):
+            picks[i, c] = -1
+        found = 0
+        j = scanned[r]
+        while j < k and found < chunk:
+            if codes[r, j] == UNSCANNED:
+                for a in range(bm.qpos_adr.shape[0]):
+                    qpos[bm.qpos_adr[a]] = paths[r, j, a]
+                codes[r, j], last = _certify_state(bm, qpos, xpos, xmat, center, axes, extent, last)
+            code = codes[r, j]
+            j += 1
+            if code == UNCERTAIN:
+                picks[i, found] = j - 1
+                found += 1
+            elif code > 0:
                 break
-        if code == 0:
-            b = bm.site_body
-            dist2 = 0.0
-            for r in range(3):
-                v = xpos[b, r] - bm.target[r]
-                for c in range(3):
-                    v += xmat[b, r, c] * bm.site_pos[c]
-                dist2 += v * v
-            if abs(dist2 - bm.goal[0]) <= bm.goal[1]:
-                code = -1
-            elif dist2 < bm.goal[0]:
-                code = 1
-        codes[n] = code
+        scanned[r] = j

@@ -101,5 +101,8 @@ def _warm_geom_bounds() -> None:
     bounds = geom_bounds.bounds_model(model, data, model.qpos0.copy(), np.array([0]), 0, np.zeros(3), 0.1)
     assert bounds is not None
     geom_bounds.certify_rows(bounds, np.linspace(-3.0, 3.0, 8)[:, None], np.empty(8, dtype=np.int8))
+    codes = np.full((2, 4), geom_bounds.UNSCANNED, dtype=np.int8)
+    paths = np.linspace(-3.0, 3.0, 8).reshape(2, 4, 1)
+    geom_bounds.certify_ahead(bounds, paths, np.arange(2), np.zeros(2, dtype=np.int64), codes, np.empty((2, 4), dtype=np.int64))
     frames = np.empty((model.nbody, 3)), np.empty((model.nbody, 3, 3))
     geom_bounds.forward_kinematics(bounds, model.qpos0.copy(), *frames)

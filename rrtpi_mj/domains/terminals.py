@@ -830,10 +830,11 @@ class GeomTerminals(TerminalDetector):
         """See ``TerminalDetector.stop``: the substeps after the start are tested in order and the
         motion stops at the first terminal one (``segment`` is the step that reached it).
 
-        The oriented-box first pass settles every substep it can prove free at once; MuJoCo
-        then checks, in rounds, each motion's next ``STOP_CHUNK`` unsettled substeps before its
-        first known terminal one, so the substeps after a motion's first hazard are rarely
-        checked at all. The result is that of classifying every substep with MuJoCo.
+        In rounds, the oriented-box first pass (``geom_bounds.certify_ahead``) settles each
+        motion's substeps in order up to its next ``STOP_CHUNK`` it cannot prove (or a proved
+        terminal one), and MuJoCo checks those, so the substeps after a motion's first hazard
+        are rarely certified and more rarely checked. The result is that of classifying every
+        substep with MuJoCo.
         """
         path = np.asarray(path, dtype=float)
         n, k = path.shape[:2]
@@ -842,25 +843,25 @@ class GeomTerminals(TerminalDetector):
         segments = np.full(n, -1)
         if n == 0 or k < 2:
             return Stop(next_states, codes, segments)
-        flat = path[:, 1:].reshape(-1, path.shape[2])
         if self.bounds is None:
-            substeps = self._exact(flat).reshape(n, k - 1)
+            substeps = self._exact(path[:, 1:].reshape(-1, path.shape[2])).reshape(n, k - 1)
         else:
-            substeps = self._certified(flat).reshape(n, k - 1)
-            chunk = np.arange(self.STOP_CHUNK)
-            while True:
-                known = substeps > 0  # a terminal substep, proved or checked
-                ends = np.where(known.any(axis=1), known.argmax(axis=1), k - 1)
-                unsure = (substeps < 0) & (np.arange(k - 1) < ends[:, None])
-                rows = np.flatnonzero(unsure.any(axis=1))
-                if not len(rows):
-                    break
-                # each row's next STOP_CHUNK unsettled substeps (fewer where it has fewer)
-                order = np.argsort(~unsure[rows], axis=1, kind="stable")[:, : self.STOP_CHUNK]
-                take = chunk[None, : order.shape[1]] < unsure[rows].sum(axis=1)[:, None]
-                r, c = np.broadcast_to(rows[:, None], order.shape)[take], order[take]
-                substeps[r, c] = self._exact(path[r, c + 1])
-        hit = substeps != 0
+            moves = np.ascontiguousarray(path[:, 1:], dtype=float)
+            substeps = np.full((n, k - 1), geom_bounds.UNSCANNED, dtype=np.int8)
+            scanned = np.zeros(n, dtype=np.int64)
+            picks = np.empty((n, self.STOP_CHUNK), dtype=np.int64)
+            rows = np.arange(n)
+            while len(rows):
+                # certify each motion up to its next STOP_CHUNK uncertain substeps (or a proved
+                # terminal), then let MuJoCo tell those
+                geom_bounds.certify_ahead(self.bounds, moves, rows, scanned, substeps, picks[: len(rows)])
+                take = picks[: len(rows)] >= 0
+                r, c = np.broadcast_to(rows[:, None], take.shape)[take], picks[: len(rows)][take]
+                if len(r):
+                    substeps[r, c] = self._exact(moves[r, c])
+                # a motion is settled at its first terminal substep or at its end
+                rows = rows[(scanned[rows] < k - 1) & ~(substeps[rows] > 0).any(axis=1)]
+        hit = substeps > 0  # (an unscanned substep lies after the first terminal one)
         rows = np.flatnonzero(hit.any(axis=1))
         first = hit[rows].argmax(axis=1)
         next_states[rows] = path[rows, first + 1]
