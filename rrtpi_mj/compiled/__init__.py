@@ -30,11 +30,12 @@ from __future__ import annotations
 import functools
 import os
 import tempfile
+import types
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Kernel", "cache_dir_fallback", "compile_all", "inline", "jit"]
+__all__ = ["Kernel", "cache_dir_fallback", "compile_all", "inline", "inlined_twin", "jit"]
 
 
 def _writable(path: Path) -> bool:
@@ -111,6 +112,17 @@ def inline(func: Callable[..., Any]) -> Kernel:
     into each caller (a call into another compiled function is not inlined by LLVM, and cost
     5x the arithmetic of a distance, measured)."""
     return Kernel(func, inline=True)
+
+
+def inlined_twin(kernel: Kernel, name: str) -> Kernel:
+    """An ``inline`` copy of ``kernel``'s function, named ``name`` in its module, for the one hot
+    loop that calls it: there it is inlined, while every other caller keeps calling the kernel
+    (inlined everywhere, a large function multiplies the first-run compile)."""
+    func = kernel.py_func
+    twin = types.FunctionType(func.__code__, func.__globals__, name, func.__defaults__, func.__closure__)
+    twin.__qualname__ = name  # numba names its cache files after it
+    twin.__doc__ = f"``{func.__name__}``, inlined into its caller."
+    return Kernel(twin, inline=True)
 
 
 def compile_all() -> None:

@@ -51,7 +51,7 @@ def grow_straight(
         t = targets[i]
         i += 1
         counters[DRAWN] += 1
-        sq, source = kdtree.nearest_one(index, t, np.inf, -1, stack, bounds)
+        sq, source = kdtree.nearest_one_inline(index, t, np.inf, -1, stack, bounds)
         if math.sqrt(sq) < mm:
             counters[REACHED_COUNT] += 1
             continue
@@ -59,7 +59,7 @@ def grow_straight(
             if skip:
                 counters[SKIPPED_COUNT] += 1
                 continue
-            _, hit = kdtree.nearest_one(live, t, np.inf, -1, stack, bounds)
+            _, hit = kdtree.nearest_one_inline(live, t, np.inf, -1, stack, bounds)
             source = live_node[hit]
         code, valid, diverged = planar.extend_one(m, states[source, 0], states[source, 1], t[0], t[1], end, near)
         if diverged:
@@ -68,7 +68,7 @@ def grow_straight(
             counters[FAILED] += 1
             continue
         # a duplicate: some node with sqrt(dist2) < mm (searched no farther than about mm)
-        sq, hit = kdtree.nearest_one(index, end, mm * mm * DUPLICATE_BOUND, -1, stack, bounds)
+        sq, hit = kdtree.nearest_one_inline(index, end, mm * mm * DUPLICATE_BOUND, -1, stack, bounds)
         if hit >= 0 and math.sqrt(sq) < mm:
             counters[FAILED] += 1
             continue
@@ -76,10 +76,10 @@ def grow_straight(
         parents[n] = source
         rewards[n] = m[13][code]
         terminal[n] = code
-        kdtree.add_one(index, end)
+        kdtree.add_one_inline(index, end)
         if use_live and code == 0:
             live_node[live.meta[kdtree.N]] = n
-            kdtree.add_one(live, end)
+            kdtree.add_one_inline(live, end)
         n += 1
         counters[N] = n
     return i

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rrtpi_mj.compiled import inline, jit
+from rrtpi_mj.compiled import inline, inlined_twin, jit
 
 __all__ = [
     "Forest",
@@ -366,6 +366,14 @@ def nearest_one(f, q, best_sq, best_id, stack, bounds):  # pragma: no cover - co
                     if sq < best_sq or j < best_id:
                         best_sq, best_id = sq, j
     return best_sq, best_id
+
+
+#: ``nearest_one`` and ``add_one`` inlined, for the growth loop that calls them for every node
+#: (``rrtpi_mj.compiled.growth.grow_straight``): the calls themselves cost about a fifth of a
+#: node of a 1e3-node tree, measured; inlined into every caller they would add about a third
+#: to the first-run compile
+nearest_one_inline = inlined_twin(nearest_one, "nearest_one_inline")
+add_one_inline = inlined_twin(add_one, "add_one_inline")
 
 
 @jit

@@ -103,6 +103,7 @@ def _warm_geom_bounds() -> None:
     geom_bounds.certify_rows(bounds, np.linspace(-3.0, 3.0, 8)[:, None], np.empty(8, dtype=np.int8))
     codes = np.full((2, 4), geom_bounds.UNSCANNED, dtype=np.int8)
     paths = np.linspace(-3.0, 3.0, 8).reshape(2, 4, 1)
-    geom_bounds.certify_ahead(bounds, paths, np.arange(2), np.zeros(2, dtype=np.int64), codes, np.empty((2, 4), dtype=np.int64))
+    scanned, picks = np.zeros(2, dtype=np.int64), np.empty((2, 4), dtype=np.int64)
+    geom_bounds.certify_ahead(bounds, paths, np.arange(2), scanned, codes, picks)
     frames = np.empty((model.nbody, 3)), np.empty((model.nbody, 3, 3))
     geom_bounds.forward_kinematics(bounds, model.qpos0.copy(), *frames)
