@@ -77,7 +77,7 @@ from __future__ import annotations
 
 import inspect
 import time
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -120,15 +120,18 @@ class Plan:
             substeps, the ends of its extensions).
         substep_seconds: simulated seconds between two substeps of a motion (None: a
             physics-free controller).
-        tree_path: (N, d) the tree path the plan started from.
+        tree_path: (N, d) the path the plan started from: a tree path, or (``source``
+            "policy") the greedy policy's rollout.
         tree_length: its length.
-        tree_terminal: the Terminal code of its last node.
+        tree_terminal: the Terminal code of its last state.
         shortcuts_tried, shortcuts_accepted: shortcut candidates simulated and accepted.
         goal_moves_tried, goal_moves_accepted: goal-move candidates simulated and accepted.
         rounds: candidate rounds run.
         extensions: extensions simulated while planning, every candidate included (and, from
             ``plan_tree``, every start's: the cost of the plan, not of the start it kept).
         seconds: wall time of planning.
+        tree_node: the tree node whose tree path it started from (-1: another path).
+        starts: the paths ``plan_tree`` planned from (this one kept).
     """
 
     path: np.ndarray
@@ -151,6 +154,9 @@ class Plan:
     seconds: float = 0.0
     tree_node: int = -1
     starts: int = 1
+    #: what the plan was made from: "tree" (the tree path to ``tree_node``), "policy" (the greedy
+    #: policy's rollout, from ``Result.plan``) or "path i" (``plan_tree``'s ``paths[i]``)
+    source: str = "tree"
     #: the RRTPI iteration whose tree the plan came from (``Result.plan`` sets it; -1: not known)
     tree_iteration: int = -1
     #: the domain the plan was made in (``plan_path`` sets it): ``trajectory`` checks its samples with it
@@ -217,6 +223,7 @@ class Plan:
             "tree_node": self.tree_node,
             "tree_iteration": self.tree_iteration,
             "starts": self.starts,
+            "source": self.source,
         }
 
 
@@ -956,7 +963,10 @@ def _plan(
                 extensions=int(sim.extensions[p.index]),
                 seconds=seconds,
                 domain=domain,
-                **p.counts,
+                shortcuts_tried=p.counts["shortcuts_tried"],
+                shortcuts_accepted=p.counts["shortcuts_accepted"],
+                goal_moves_tried=p.counts["goal_moves_tried"],
+                goal_moves_accepted=p.counts["goal_moves_accepted"],
             )
         )
     return plans
@@ -1350,7 +1360,14 @@ def _motions(space: Any, chain: _Chain) -> tuple[np.ndarray, ...]:
 
 
 def plan_tree(
-    domain: Domain, tree: Tree, node: int, rng: np.random.Generator | int = 0, *, starts: int = 4, **options: Any
+    domain: Domain,
+    tree: Tree,
+    node: int,
+    rng: np.random.Generator | int = 0,
+    *,
+    starts: int = 4,
+    paths: Sequence[np.ndarray] = (),
+    **options: Any,
 ) -> Plan:
     """The best of plans from several tree paths: to ``node``, and to other goal nodes.
 
@@ -1358,11 +1375,13 @@ def plan_tree(
     may go the long way round (on the reacher, through the far inverse-kinematics solution).
     So besides the tree path to ``node`` (e.g. ``result.best_node()``), up to ``starts - 1``
     tree paths to goal nodes spread over the goal are planned from: each next one the goal
-    node farthest (in the state space) from those chosen so far. The plan that reaches the
-    goal, then the shortest, is returned; every plan aims its goal moves at all the tree's
-    goal nodes. The plans are made together (their extensions share each batched
-    ``extend``), each with its own stream of ``rng``, so each is the plan ``plan_path`` makes
-    from its tree path with that stream.
+    node farthest (in the state space) from those chosen so far; and each of ``paths``, other
+    paths from the tree's root made by the controller (``Result.plan`` adds the greedy
+    policy's rollout, which follows V the short way round). The plan that reaches the goal,
+    then the shortest, is returned; every plan aims its goal moves at all the tree's goal
+    nodes. The plans are made together (their extensions share each batched ``extend``), each
+    with its own stream of ``rng`` (the tree paths' first, then the given paths'), so each is
+    the plan ``plan_path`` makes from its path with that stream.
 
     Args:
         domain: the tree's domain.
@@ -1370,6 +1389,8 @@ def plan_tree(
         node: the node whose tree path is planned from first.
         rng: a numpy Generator or a seed; each start gets its own stream.
         starts: the most tree paths planned from, >= 1.
+        paths: more (K, d) paths to plan from, each from the tree's root state. A plan made
+            from one has ``tree_node`` -1 and ``source`` "path i" (its position).
         options: for ``plan_path``.
 
     Raises:
@@ -1383,6 +1404,14 @@ def plan_tree(
     starts = positive_int(starts, "starts")
     rng = generator(rng)
     space = domain.space
+    extra = [_as_states(path, space.dim, f"paths[{i}]") for i, path in enumerate(paths)]
+    root = tree.states[0]
+    for i, path in enumerate(extra):
+        if len(path) < 2 or float(space.distance(path[:1], root)[0]) > 1e-9 * max(1.0, float(np.abs(root).max())):
+            raise ConfigurationError(
+                f"paths[{i}] must start at the tree's root state {np.round(root, 6).tolist()} and have at "
+                f"least two states; it has {len(path)}, from {np.round(path[0], 6).tolist() if len(path) else None}"
+            )
     goal_nodes = np.flatnonzero(tree.terminal == _GOAL)
     goal_states = tree.states[goal_nodes]
     options.setdefault("goal_states", goal_states)
@@ -1397,20 +1426,21 @@ def plan_tree(
             pick = int(np.argmax(far))
             chosen.append(int(goal_nodes[pick]))
             far = np.minimum(far, space.distance(goal_states, goal_states[pick]))
+    sources = [(n, "tree") for n in chosen] + [(-1, f"path {i}") for i in range(len(extra))]
     plans = _plan(
         domain,
-        [tree.states[tree.path(n)] for n in chosen],
-        list(rng.spawn(len(chosen))),
+        [tree.states[tree.path(n)] for n in chosen] + extra,
+        list(rng.spawn(len(sources))),  # (the tree paths' streams do not depend on ``paths``)
         **{**defaults, **options},
     )
     best: Plan | None = None
-    for start_node, plan in zip(chosen, plans, strict=True):
-        plan = replace(plan, tree_node=start_node)
+    for (start_node, source), plan in zip(sources, plans, strict=True):
+        plan = replace(plan, tree_node=start_node, source=source)
         if best is None or (plan.reached_goal, -plan.length) > (best.reached_goal, -best.length):
             best = plan
     assert best is not None
     total = sum(plan.extensions for plan in plans)  # every start's candidates were simulated
-    return replace(best, starts=len(chosen), extensions=total, seconds=time.perf_counter() - started)
+    return replace(best, starts=len(sources), extensions=total, seconds=time.perf_counter() - started)
 
 
 def _plan_options() -> dict[str, Any]:

@@ -21,7 +21,17 @@ from rrtpi_mj.rrst import TERMINAL_NEAREST, RRSTStats, Tree, check_batch, constr
 from rrtpi_mj.state_space import StateSpace
 from rrtpi_mj.validation import discount, finite_float, positive_int
 
-__all__ = ["BEST_LEAF_RULES", "DEFAULT_BEST", "RRTPI", "IterationRecord", "Progress", "Result", "best_leaf"]
+__all__ = [
+    "BEST_LEAF_RULES",
+    "DEFAULT_BEST",
+    "POLICY_TREE_STARTS",
+    "RRTPI",
+    "TREE_STARTS",
+    "IterationRecord",
+    "Progress",
+    "Result",
+    "best_leaf",
+]
 
 #: How the "best" node of a tree is chosen:
 #: "value": the node with the highest V (the paper's metric; it need not lie in the goal);
@@ -34,6 +44,11 @@ BEST_LEAF_RULES = ("value", "goal-value", "goal-shortest")
 DEFAULT_BEST = "goal-value"
 #: the largest tree and particle set accepted (a 1e8-node tree takes about 9 GB)
 MAX_SAMPLES = 10**8
+#: tree paths ``Result.plan`` plans from beside a policy rollout that reaches the goal (the tree
+#: path to the best node), and without one (that and goal nodes spread over the goal). Measured
+#: on the reacher, 15 seeds: 1 tree path and the rollout plan as well as 4 and the rollout
+#: (1.012-1.033 x the optimum) at about a third of the extensions (docs/plans-and-policy.md)
+POLICY_TREE_STARTS, TREE_STARTS = 1, 4
 
 
 @dataclass(frozen=True)
@@ -220,11 +235,23 @@ class Result:
         policy.domain = noisy_domain(self.domain, noise_std)
         return policy.rollout(start, np.random.default_rng(seed))
 
-    def plan(self, rule: str | None = None, iteration: int | None = None, *, seed: int = 0, **options: Any) -> Plan:
+    def plan(
+        self,
+        rule: str | None = None,
+        iteration: int | None = None,
+        *,
+        seed: int = 0,
+        policy: bool | Rollout = True,
+        **options: Any,
+    ) -> Plan:
         """The best tree path shortened by real motions of the domain's controller (a ``Plan``).
 
-        Planned from the tree path to ``best_node(rule, iteration)`` and from tree paths to
-        other goal nodes, the best kept; see ``rrtpi_mj.plan.plan_tree`` and ``plan_path``.
+        Planned from the tree path to ``best_node(rule, iteration)``, from the greedy policy's
+        rollout from the start where it reaches the goal, and, without such a rollout, from
+        tree paths to other goal nodes too; the best kept (see ``rrtpi_mj.plan.plan_tree`` and
+        ``plan_path``). Shortcuts keep a path's way around the hazards, and the policy follows
+        V, which knows the short way round where the tree's paths may not (the reacher's:
+        15 of 15 seeds within 1.03 x its optimum with it, 1 of 15 without; docs/plans-and-policy.md).
 
         Args:
             rule: the best-node rule (as for ``best_path``).
@@ -233,13 +260,32 @@ class Result:
                 controller, so an earlier tree's path to the goal is as executable as the
                 last's; a last tree that missed the goal does not make the plan miss it).
                 The plan's ``tree_iteration`` says which tree it came from.
-            seed: the plan's randomness (candidates and any transition noise).
-            options: for ``plan_tree`` (starts) and ``plan_path`` (tolerance, patience, ...).
+            seed: the plan's randomness (candidates and any transition noise) and the rollout's
+                (``rollout(seed=seed)``).
+            policy: plan from the greedy policy's rollout (on that iteration's V) as well; a
+                ``Rollout`` from the start is used as it is (e.g. the one a run made already);
+                False: tree paths only. A rollout that does not reach the goal is not used.
+            options: for ``plan_tree`` (``starts``: the tree paths planned from, default
+                POLICY_TREE_STARTS beside a rollout that reaches the goal, else
+                TREE_STARTS) and ``plan_path`` (tolerance, patience, ...).
         """
         i = self.plan_iteration() if iteration is None else self._iteration(iteration)
-        plan = plan_tree(
-            self.domain, self.trees[i], self.best_node(rule, i), positive_int(seed, "seed", minimum=0), **options
-        )
+        seed = positive_int(seed, "seed", minimum=0)
+        paths = []
+        if isinstance(policy, Rollout):
+            rollout: Rollout | None = policy
+        elif policy is True:
+            rollout = self.policy(i).rollout(None, np.random.default_rng(seed))
+        elif policy is False:
+            rollout = None
+        else:
+            raise ConfigurationError(f"policy must be True, False or a Rollout, got {policy!r}")
+        if rollout is not None and rollout.reached_goal:
+            paths.append(rollout.path)
+        options.setdefault("starts", POLICY_TREE_STARTS if paths else TREE_STARTS)
+        plan = plan_tree(self.domain, self.trees[i], self.best_node(rule, i), seed, paths=paths, **options)
+        if plan.source == "path 0":
+            plan = replace(plan, source="policy")
         return replace(plan, tree_iteration=i % len(self.trees))
 
     def plan_iteration(self) -> int:

@@ -43,31 +43,89 @@ def free_detector(robot: Jaco) -> Jaco:
 
 
 def grow(robot: Jaco, samples: int, seed: int) -> dict[str, float]:
-    """One tree: its nodes, ConstructRRST seconds and the seconds spent in ``extend``."""
-    spent = [0.0, 0]
-    extend = robot.extend
+    """One tree: its nodes, ConstructRRST seconds, the seconds spent in ``extend`` and, within
+    them, in the terminal detector's ``stop`` (with the substeps it was given and those it
+    left to MuJoCo's collision detection)."""
+    spent = {"extend": 0.0, "extensions": 0, "detect": 0.0, "substeps": 0, "mujoco": 0}
+    extend, stop, exact = robot.extend, robot.terminals.stop, getattr(robot.terminals, "_exact", None)
 
     def timed(*args, **kwargs):  # noqa: ANN002, ANN003
         began = time.perf_counter()
         out = extend(*args, **kwargs)
-        spent[0] += time.perf_counter() - began
-        spent[1] += len(args[0])
+        spent["extend"] += time.perf_counter() - began
+        spent["extensions"] += len(args[0])
         return out
 
+    def timed_stop(path: np.ndarray) -> Stop:
+        began = time.perf_counter()
+        out = stop(path)
+        spent["detect"] += time.perf_counter() - began
+        spent["substeps"] += path.shape[0] * (path.shape[1] - 1)
+        return out
+
+    def counted(states: np.ndarray) -> np.ndarray:
+        spent["mujoco"] += len(states)
+        return exact(states)  # type: ignore[misc]
+
     robot.extend = timed  # type: ignore[method-assign]
+    robot.terminals.stop = timed_stop  # type: ignore[method-assign]
+    if exact is not None:
+        robot.terminals._exact = counted  # type: ignore[method-assign]
     try:
         result = RRTPI(robot, samples=samples, seed=seed).run(iterations=1)
     finally:
         del robot.extend
+        robot.terminals.stop = stop  # type: ignore[method-assign]
+        if exact is not None:
+            del robot.terminals._exact
     h = result.history[0]
+    n = max(1, spent["extensions"])
     return {
         "nodes": float(h.tree_size),
         "rrst_s": float(h.rrst_seconds),
-        "extend_s": spent[0],
-        "extensions": float(spent[1]),
+        "extend_s": spent["extend"],
+        "extensions": float(spent["extensions"]),
         "nodes_per_s": h.tree_size / h.rrst_seconds,
-        "extend_us": 1e6 * spent[0] / max(1, spent[1]),
+        "extend_us": 1e6 * spent["extend"] / n,
+        "detect_us": 1e6 * spent["detect"] / n,
+        "substeps": spent["substeps"] / n,
+        "mujoco_states": spent["mujoco"] / n,
+        "us_per_substep": 1e6 * spent["detect"] / max(1, spent["substeps"]),
     }
+
+
+def bound(best: dict[str, dict[str, float]], kinematic: str, free: str, target: float = 4.0) -> list[str]:
+    """What a kinematic growth ``target`` times pd's needs of the detector, from the measured rows:
+    a node may cost pd's per-node seconds / target; the kinematic tree's node without detection
+    (the ``free`` row) leaves the rest to the detection of one extension's substeps."""
+    pd, kin, kin_free = best["pd"], best[kinematic], best[free]
+    allowed = 1e6 / (target * pd["nodes_per_s"])  # us per node
+    no_detection = 1e6 / kin_free["nodes_per_s"]
+    per_extension = (allowed - no_detection) * kin["nodes"] / max(1.0, kin["extensions"])
+    lines = [
+        "",
+        f"What {target:g} x pd needs: a kinematic node may cost {allowed:.0f} us "
+        f"(pd's {1e6 / pd['nodes_per_s']:.0f} us / {target:g}); without detection one costs {no_detection:.0f} us "
+        "(the row with a detector checking nothing), "
+        f"so even a detector that cost nothing would give {pd_ratio(best, free):.2f} x.",
+    ]
+    if per_extension <= 0:
+        lines.append(f"No detector can reach {target:g} x: the kinematic loop without it already costs more.")
+    else:
+        per_substep = per_extension / max(1e-9, kin["substeps"])
+        lines.append(
+            f"That leaves {per_extension:.0f} us per extension for the detection of its "
+            f"{kin['substeps']:.1f} substeps, "
+            f"{per_substep:.2f} us a substep; the detector measured here takes {kin['us_per_substep']:.2f} us a "
+            f"substep ({kin['detect_us']:.0f} us per extension: the compiled first pass over the substeps up to the "
+            f"first hazard, and MuJoCo's collision detection for the {kin['mujoco_states']:.1f} per extension it "
+            f"cannot prove free), {kin['us_per_substep'] / per_substep:.0f} x the allowance."
+        )
+    return lines
+
+
+def pd_ratio(best: dict[str, dict[str, float]], name: str) -> float:
+    return best[name]["nodes_per_s"] / best["pd"]["nodes_per_s"]
 
 
 def main() -> None:
@@ -112,16 +170,22 @@ def main() -> None:
         "try and "
         f"controller (seeds 0 to {args.tries - 1}), interleaved; each row is the controller's best try.\n",
         "| controller | nodes/s | speed-up over pd | us per extension (controller + detector) | speed-up over pd "
-        "| extend s | rest of the "
-        "loop s |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| of which the detector, us | substeps checked per extension | of them by MuJoCo | extend s "
+        "| rest of the loop s |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for name, row in best.items():
+        detector = "| - | - | - "  # (a detector checking nothing)
+        if "nothing" not in name:
+            detector = f"| {row['detect_us']:.0f} | {row['substeps']:.1f} | {row['mujoco_states']:.1f} "
         lines.append(
             f"| {name} | {row['nodes_per_s']:.0f} | {row['nodes_per_s'] / pd['nodes_per_s']:.2f} "
-            f"| {row['extend_us']:.0f} | {pd['extend_us'] / row['extend_us']:.2f} | {row['extend_s']:.2f} "
-            f"| {row['rrst_s'] - row['extend_s']:.2f} |"
+            f"| {row['extend_us']:.0f} | {pd['extend_us'] / row['extend_us']:.2f} {detector}"
+            f"| {row['extend_s']:.2f} | {row['rrst_s'] - row['extend_s']:.2f} |"
         )
+    if args.free_detector:
+        kinematic = f"kinematic, resolution {args.resolutions[0]:g} rad"
+        lines += bound(best, kinematic, f"{kinematic}, detector checking nothing")
     text = "\n".join(lines) + "\n"
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".md").write_text(text)

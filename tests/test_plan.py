@@ -18,7 +18,7 @@ from rrtpi_mj.domains import Box, Disc, PuddleWorld, Reacher
 from rrtpi_mj.domains.base import Terminal
 from rrtpi_mj.errors import ConfigurationError
 from rrtpi_mj.optimal import optimal_path
-from rrtpi_mj.plan import Plan, plan_path
+from rrtpi_mj.plan import Plan, plan_path, plan_tree
 
 GOAL = Box((90.0, 90.0), (100.0, 100.0))
 
@@ -157,7 +157,8 @@ def test_a_plans_extensions_count_every_start_it_simulated(small_run) -> None:
         plan = small_run.plan(seed=3, starts=3)
     finally:
         del world.extend_motions
-    assert plan.starts == 3 and plan.extensions == simulated[0] > 0
+    rollout_used = small_run.rollout(seed=3).reached_goal  # the plan starts from it too
+    assert plan.starts == 3 + rollout_used and plan.extensions == simulated[0] > 0
 
 
 def test_a_run_directory_holds_the_plan_and_its_motions_replay(small_run, tmp_path) -> None:
@@ -358,7 +359,7 @@ def test_plan_tree_plans_each_start_as_plan_path_does() -> None:
     world = small_world("pd")
     result = RRTPI(world, samples=400, seed=2, best="goal-shortest").run(iterations=1)
     tree = result.trees[-1]
-    plan = result.plan(seed=7, starts=3)
+    plan = result.plan(seed=7, starts=3, policy=False)
     assert plan.starts == 3
     # Each start is planned with its own stream of the seed's generator; alone it makes the same plan.
     streams = np.random.default_rng(7).spawn(3)
@@ -370,6 +371,52 @@ def test_plan_tree_plans_each_start_as_plan_path_does() -> None:
     best = min(alone, key=lambda p: (not p.reached_goal, p.length))
     assert best.reached_goal == plan.reached_goal
     assert math.isclose(best.length, plan.length, rel_tol=1e-9)
+
+
+def test_a_plan_starts_from_the_policys_rollout_where_it_reaches_the_goal() -> None:
+    """``Result.plan`` plans from the best node's tree path and from a rollout that reaches the
+    goal (each with its stream of the seed, as ``plan_path`` alone), and keeps the better; a
+    rollout that misses the goal is not used (four tree paths then)."""
+    from rrtpi_mj.policy import Rollout
+
+    world = small_world("kinematic")
+    result = RRTPI(world, samples=400, seed=2, best="goal-shortest").run(iterations=1)
+    tree = result.trees[-1]
+    goal_states = tree.states[tree.terminal == Terminal.GOAL]
+    # a path from the start into the goal made by the controller: the exact optimum's corners,
+    # steered through one after another
+    corners = np.concatenate([optimal_path(world).path, [[95.0, 95.0]]])  # (on into the goal box)
+    path, state = [world.start.copy()], world.start.copy()
+    for corner in corners[1:]:
+        for _ in range(200):
+            state = world.extend(state[None], corner[None], np.random.default_rng(0)).next_states[0]
+            path.append(state)
+            if np.linalg.norm(state - corner) < 1e-6 or world.classify(state[None])[0] != 0:
+                break
+        if world.classify(state[None])[0] != 0:
+            break
+    path = np.asarray(path)
+    assert world.classify(path[-1:])[0] == Terminal.GOAL
+    rollout = Rollout(path, np.zeros(len(path) - 1), int(Terminal.GOAL), "terminal", world.space.path_length(path), 0.0)
+    plan = result.plan(seed=7, policy=rollout)
+    streams = np.random.default_rng(7).spawn(2)
+    alone = [
+        plan_path(world, tree.states[tree.path(result.best_node())], streams[0], goal_states=goal_states),
+        plan_path(world, path, streams[1], goal_states=goal_states),
+    ]
+    best = min(range(2), key=lambda k: (not alone[k].reached_goal, alone[k].length))
+    assert plan.starts == 2 and plan.source == ("tree", "policy")[best]
+    assert math.isclose(plan.length, alone[best].length, rel_tol=1e-9)
+    assert plan.source == "policy" and plan.tree_node == -1 and np.array_equal(plan.tree_path, path)
+    assert plan.length <= world.space.path_length(path) + 1e-9
+    # a rollout that does not reach the goal: tree paths only, as with policy=False
+    short = Rollout(path[:3], np.zeros(2), 0, "cap", world.space.path_length(path[:3]), 0.0)
+    assert result.plan(seed=7, policy=short).length == result.plan(seed=7, policy=False).length
+    assert result.plan(seed=7, policy=short).starts == 4
+    with pytest.raises(ConfigurationError, match="policy must be"):
+        result.plan(seed=7, policy="yes")
+    with pytest.raises(ConfigurationError, match="must start at the tree's root"):
+        plan_tree(world, tree, 0, 7, paths=[path[1:]])
 
 
 def _chosen_nodes(result, starts: int) -> list[int]:

@@ -434,7 +434,10 @@ def _run_locked(
         raise
     wall = time.perf_counter() - started
     rollout = result.rollout(seed=options.seed)
-    plan = result.plan(seed=options.seed, progress=plan_progress)
+    # the plan starts from this rollout too (where it reaches the goal) when it plans in the
+    # last tree, whose V the rollout followed; in another tree, from that tree's own rollout
+    last = result.plan_iteration() == len(result.trees) - 1
+    plan = result.plan(seed=options.seed, progress=plan_progress, policy=rollout if last else True)
     trajectory, execution, why_not = timed_plan(world, plan)
     own = spec.own_model
     # your own model replaces the preset's robot whole: no preset is left to name
