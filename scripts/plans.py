@@ -2,14 +2,15 @@
 """Plans against the optimum: RRTPI, then ``result.plan()``, on many seeds (a script, not a test).
 
     python scripts/plans.py [--seeds 0-14] [--configs puddle:paper:kinematic,...] [--iterations 5]
-                            [--samples 3000] [--best goal-value] [--starts 4] [--workers 2]
+                            [--samples 3000] [--best goal-value] [--starts K] [--no-policy] [--workers 2]
                             [--out docs/results/plans.md] [--jsonl runs/plans.jsonl]
 
 For each configuration (robot:preset:controller) and seed it runs
 ``RRTPI(Robot.preset(preset, controller=c), samples, seed=s, best=best).run(iterations)`` and
-``result.plan(seed=s, starts=starts)``, and compares the tree path (``result.best_path()``) and
-the plan with the optimum (``rrtpi_mj.optimal.optimal_path``: exact for the puddle world's
-boxes, bracketed for capsules, the certified joint-space optimum for the reacher). It writes
+``result.plan(seed=s)`` (``starts=K`` and ``policy=False`` where given), and compares the tree
+path (``result.best_path()``) and the plan with the optimum (``rrtpi_mj.optimal.optimal_path``:
+exact for the puddle world's boxes, bracketed for capsules, the certified joint-space optimum
+for the reacher). It writes
 one JSON line per run (``--jsonl``, as runs finish) and a markdown table with the command
 (``--out``). Targets (issue 13): plan <= 1.05 x the optimum on the puddle presets with the goal
 reached on every seed; <= 1.15 x on the reacher.
@@ -74,11 +75,19 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
         record["rrtpi_seconds"] = time.perf_counter() - started
         record["tree_length"] = result.path_length()
         record["tree_reached_goal"] = bool(result.reached_goal)
-        plan = result.plan(seed=job["seed"], starts=job["starts"])
+        options = {} if job["starts"] is None else {"starts": job["starts"]}
+        plan = result.plan(seed=job["seed"], policy=job["policy"], **options)
         record.update({f"plan_{k}": v for k, v in plan.summary().items()})
+        if job.get("compare_tree_only"):  # the same tree, planned from tree paths alone
+            alone = result.plan(seed=job["seed"], policy=False, **options)
+            record.update({f"tree_only_{k}": v for k, v in alone.summary().items()})
     except Exception as exc:  # recorded: a table row shows it
         record["error"] = f"{type(exc).__name__}: {exc}"
     return record
+
+
+def _key(record: dict[str, Any]) -> tuple[Any, ...]:
+    return record["robot"], record["preset"], record["controller"], record["iterations"], record["samples"]
 
 
 def table(records: list[dict[str, Any]], optima: dict[str, float], command: str) -> str:
@@ -92,8 +101,8 @@ def table(records: list[dict[str, Any]], optima: dict[str, float], command: str)
         "",
         "| robot | preset | controller | iterations x samples | runs | optimum | tree path / optimum (mean) | "
         "tree path reaches goal | plan: mean ± std | plan / optimum: mean | max | plan reaches goal | target | met | "
-        "plan seconds (mean) | RRTPI seconds (mean) |",
-        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|",
+        "plans kept from the policy's rollout | plan seconds (mean) | RRTPI seconds (mean) |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|",
     ]
     keys = sorted({(r["robot"], r["preset"], r["controller"], r["iterations"], r["samples"]) for r in records})
     for key in keys:
@@ -103,7 +112,7 @@ def table(records: list[dict[str, Any]], optima: dict[str, float], command: str)
         opt = optima[f"{key[0]}:{key[1]}"]
         runs = f"{len(ok)}" + (f" (+{failed} failed)" if failed else "")
         if not ok:
-            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} x {key[4]} | {runs} | {opt:.4f} |" + " - |" * 10)
+            lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} x {key[4]} | {runs} | {opt:.4f} |" + " - |" * 11)
             continue
         tree = np.array([r["tree_length"] for r in ok]) / opt
         plan = np.array([r["plan_length"] for r in ok])
@@ -116,8 +125,31 @@ def table(records: list[dict[str, Any]], optima: dict[str, float], command: str)
             f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} x {key[4]} | {runs} | {opt:.4f} | {tree.mean():.3f} | "
             f"{np.mean([r['tree_reached_goal'] for r in ok]):.0%} | {plan.mean():.3f} ± {spread:.3f} | "
             f"{ratio.mean():.3f} | {ratio.max():.3f} | {reached.mean():.0%} | <= {target} | {'yes' if met else 'no'} | "
+            f"{sum(r.get('plan_source') == 'policy' for r in ok)} of {len(ok)} | "
             f"{np.mean([r['plan_seconds'] for r in ok]):.1f} | {np.mean([r['rrtpi_seconds'] for r in ok]):.1f} |"
         )
+    compared = [r for r in records if "tree_only_length" in r]
+    if compared:
+        lines += [
+            "",
+            "The same trees planned from tree paths alone (`result.plan(seed=s, policy=False)`):",
+            "",
+            "| robot | preset | controller | runs | plan / optimum: mean | max | within the target | extensions (mean) "
+            "| with the policy start: extensions (mean) |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        for key in keys:
+            rows = [r for r in compared if _key(r) == key]
+            if not rows:
+                continue
+            opt = optima[f"{key[0]}:{key[1]}"]
+            ratio = np.array([r["tree_only_length"] for r in rows]) / opt
+            within = int(np.sum((ratio <= TARGETS[key[0]]) & np.array([r["tree_only_reached_goal"] for r in rows])))
+            lines.append(
+                f"| {key[0]} | {key[1]} | {key[2]} | {len(rows)} | {ratio.mean():.3f} | {ratio.max():.3f} | "
+                f"{within} of {len(rows)} | {np.mean([r['tree_only_extensions'] for r in rows]):.0f} | "
+                f"{np.mean([r['plan_extensions'] for r in rows]):.0f} |"
+            )
     errors = [r for r in records if "error" in r]
     if errors:
         lines += ["", "Failed runs:", ""] + [
@@ -133,7 +165,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=5)
     parser.add_argument("--samples", type=int, default=3000)
     parser.add_argument("--best", default="goal-value", help="the best-node rule of the tree path")
-    parser.add_argument("--starts", type=int, default=4, help="tree paths planned from (Result.plan's starts)")
+    parser.add_argument(
+        "--starts", type=int, default=None, help="tree paths planned from (Result.plan's starts; default its own)"
+    )
+    parser.add_argument(
+        "--no-policy", action="store_true", help="plan from tree paths only (Result.plan's policy=False)"
+    )
+    parser.add_argument(
+        "--compare-tree-only",
+        action="store_true",
+        help="also plan each tree from tree paths alone (policy=False) and report it beside",
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="docs/results/plans.md")
     parser.add_argument("--jsonl", default="runs/plans.jsonl")
@@ -175,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
             samples=args.samples,
             best=args.best,
             starts=args.starts,
+            policy=not args.no_policy,
+            compare_tree_only=args.compare_tree_only,
         )
         for r, p, c in configs
         for s in parse_seeds(args.seeds)
