@@ -26,24 +26,25 @@ from rrtpi_mj import RRTPI
 from rrtpi_mj.domains import Jaco, Reacher
 from rrtpi_mj.errors import TrajectoryError
 
-#: (name, robot factory, iterations, samples, plan starts)
+#: (name, robot factory, iterations, samples, plan starts: None for Result.plan's default)
 ROBOTS = {
-    "reacher pd": (lambda: Reacher.preset("easy", controller="pd"), 2, 1000, 4),
-    "reacher kinematic": (lambda: Reacher.preset("easy", controller="kinematic"), 2, 1000, 4),
-    "jaco pd": (lambda: Jaco.preset("shelf", controller="pd"), 2, 1500, 1),
-    "jaco kinematic": (lambda: Jaco.preset("shelf", controller="kinematic"), 2, 1500, 1),
+    "reacher pd": (lambda: Reacher.preset("easy", controller="pd"), 2, 1000, None),
+    "reacher kinematic": (lambda: Reacher.preset("easy", controller="kinematic"), 2, 1000, None),
+    "jaco pd": (lambda: Jaco.preset("shelf", controller="pd"), 2, 1500, None),
+    "jaco kinematic": (lambda: Jaco.preset("shelf", controller="kinematic"), 2, 1500, None),
 }
 TRACKING = 0.05  # the target: the largest tracking error, rad
 
 
-def one(robot, seed: int, iterations: int, samples: int, starts: int) -> dict:
+def one(robot, seed: int, iterations: int, samples: int, starts: int | None) -> dict:
     began = time.perf_counter()
     result = RRTPI(robot, samples=samples, seed=seed).run(iterations=iterations)
-    plan = result.plan(seed=seed, starts=starts)
+    plan = result.plan(seed=seed, **({} if starts is None else {"starts": starts}))
     record = {
         "seed": seed,
         "plan_reached": bool(plan.reached_goal),
         "plan_length": float(plan.length),
+        "plan_source": plan.source,
         "plan_s": time.perf_counter() - began,
     }
     began = time.perf_counter()
@@ -112,8 +113,9 @@ def main() -> None:
         f"Measured {time.strftime('%Y-%m-%d')} on {platform.node() or 'this machine'} ({os.cpu_count()} cores, shared "
         f"with other jobs), {time.time() - started:.0f} s in all, by `python scripts/execution.py --seeds {args.seeds}"
         f"{' --quick' if args.quick else ''}`. Seeds 0 to {args.seeds - 1}; RRTPI at the sizes shown (smaller than "
-        "the command line's 5 x 3000 to fit the shared machine), `Result.plan` (4 starts on the reacher, 1 on the "
-        "Jaco), then `plan.trajectory()` at the robot's default limits (reacher 1 rad/s and 2 rad/s^2; Jaco Kinova's "
+        "the command line's 5 x 3000 to fit the shared machine), `Result.plan` at its defaults (the best node's "
+        "tree path and the greedy policy's rollout where it reaches the goal, else four tree paths), then "
+        "`plan.trajectory()` at the robot's default limits (reacher 1 rad/s and 2 rad/s^2; Jaco Kinova's "
         "36 and 48 deg/s, twice that per second) and `robot.execute(trajectory)` (the servos with velocity "
         "feed-forward, every physics substep checked).\n",
         "| robot, controller | iterations x samples | plans in the goal | timed (every sample free) | waypoints "

@@ -113,3 +113,63 @@ def test_jaco_tracks_a_short_trajectory(controller):
     ex = robot.execute(traj, settle=0.1)
     assert ex.terminal == 0 and ex.tracking_error < 1e-3
     assert ex.tracking_error == pytest.approx(_independent_error(robot, traj, ex), abs=1e-9)
+
+
+#: one hinged rod in a plane without gravity: its inertia about the hinge is known in closed form
+ROD = """
+<mujoco>
+  <option gravity="0 0 0" timestep="0.002"/>
+  <worldbody>
+    <body name="rod">
+      <joint name="hinge" type="hinge" axis="0 0 1" armature="0.01" damping="0.05"/>
+      <geom name="link" type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="0.5"/>
+      <site name="tip" pos="0.3 0 0"/>
+    </body>
+    <geom name="wall" type="box" pos="-1 -1 0" size="0.05 0.05 0.05"/>
+  </worldbody>
+  <actuator><position joint="hinge" kp="20" kv="1"/></actuator>
+</mujoco>
+"""
+
+
+def test_the_feedforward_torque_is_the_rods_inertia_times_its_acceleration_and_removes_the_lag():
+    """The inverse-dynamics feed-forward against the closed form of one rod (I qdd + damping qd,
+    I the body's inertia about the hinge plus the armature): with it the servo tracks an
+    accelerating reference far closer than with positions and velocities alone."""
+    import mujoco
+
+    from rrtpi_mj.domains import MjcfArm
+    from rrtpi_mj.domains.execution import _reference_torques, servo_of
+
+    robot = MjcfArm(
+        mujoco.MjSpec.from_string(ROD),
+        joints=["hinge"],
+        site="tip",
+        target=(0.0, 0.3, 0.0),
+        target_radius=0.01,
+        hazards=["wall"],
+        start=(0.0,),
+    )
+    times = np.linspace(0.0, 2.0, 201)
+    positions = (0.5 * (1 - np.cos(np.pi * times / 2.0)))[:, None]  # 0 to 1 rad, at rest at both ends
+    velocities = (0.5 * np.pi / 2.0 * np.sin(np.pi * times / 2.0))[:, None]
+    accelerations = (0.5 * (np.pi / 2.0) ** 2 * np.cos(np.pi * times / 2.0))[:, None]
+    limits = np.full(1, 2.0)
+    traj = Trajectory(times, positions, velocities, accelerations, limits, limits, 0.01, positions[[0, -1]])
+    model = robot.model
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "rod")
+    com = np.linalg.norm(model.body_ipos[body][:2])
+    dof = model.jnt_dofadr[0]
+    frame = np.empty(9)
+    mujoco.mju_quat2Mat(frame, model.body_iquat[body])
+    frame = frame.reshape(3, 3)  # the principal axes, in the body's frame
+    about_z = (frame @ np.diag(model.body_inertia[body]) @ frame.T)[2, 2]
+    inertia = about_z + model.body_mass[body] * com**2 + model.dof_armature[dof]  # about the hinge
+    at = np.array([0.3, 0.9, 1.5])
+    q, v = traj.sample(at)
+    tau = _reference_torques(model, servo_of(robot), traj, at, q, v)
+    a = np.interp(at, times, accelerations[:, 0])
+    np.testing.assert_allclose(tau[:, 0], inertia * a + model.dof_damping[dof] * v[:, 0], rtol=1e-6, atol=1e-9)
+    lagging = robot.execute(traj, feedforward=False)
+    tracking = robot.execute(traj)
+    assert tracking.tracking_error < 0.2 * lagging.tracking_error and tracking.tracking_error < 2e-3

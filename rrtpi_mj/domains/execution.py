@@ -2,12 +2,18 @@
 
 A trajectory (``rrtpi_mj.trajectory.Trajectory``) says where the planned joints should be and
 how fast they should move at every instant. ``execute`` hands it to the robot's own joint
-servos (MuJoCo ``<position>`` actuators, force ``kp (ctrl - q) - kv qd``) with the velocity as
-feed-forward: the setpoint of each physics step is ``ctrl = q_ref + (kv / kp) qd_ref``, so the
-servo's force is ``kp (q_ref - q) + kv (qd_ref - qd)``, a PD law on the tracking error that
-MuJoCo integrates (implicitly in kv) inside ``mujoco.rollout``, at C speed. The joints that are
-not planned stay servoed at their held positions. After the trajectory ends, the last setpoint
-is held for ``settle`` seconds (the servo catching up with the end).
+servos (MuJoCo ``<position>`` actuators, force ``kp (ctrl - q) - kv qd``) with the velocity and
+the torque as feed-forward: the setpoint of each physics step is
+``ctrl = q_ref + (kv / kp) qd_ref + tau_ref / kp``, so the servo's force is
+``kp (q_ref - q) + kv (qd_ref - qd) + tau_ref``: a PD law on the tracking error plus the joint
+torque the reference motion needs (``tau_ref``, MuJoCo's inverse dynamics ``mj_inverse`` at the
+reference's position, velocity and acceleration: inertia, Coriolis, gravity and passive
+forces), as an arm's computed-torque controller does. MuJoCo integrates it (implicitly in kv)
+inside ``mujoco.rollout``, at C speed. Without the torque term (``feedforward=False``) a servo
+lags an accelerating reference by about ``M qdd / kp``: 0.02-0.03 rad on the reacher, enough
+to eat the clearance of a plan that runs along it. The joints that are not planned stay
+servoed at their held positions. After the trajectory ends, the last setpoint is held for
+``settle`` seconds (the servo catching up with the end).
 
 Every physics substep is handed to the robot's terminal detector (``Robot.stop``): the
 execution stops at the first terminal one (a hazard: scene, self-collision, clearance, whatever
@@ -149,18 +155,23 @@ def servo_of(robot: ServoedRobot) -> PDController:
     )
 
 
-def execute(robot: ServoedRobot, trajectory: Trajectory, *, settle: float | None = None) -> Execution:
+def execute(
+    robot: ServoedRobot, trajectory: Trajectory, *, settle: float | None = None, feedforward: bool = True
+) -> Execution:
     """Track ``trajectory`` with the robot's servos in MuJoCo physics (see the module docstring).
 
     The robot starts at rest at the trajectory's first position, its other joints at their held
-    positions. The reference of physics step k (from t_k to t_k+1) is the trajectory at t_k+1,
-    linearly interpolated between its samples.
+    positions. The reference of physics step k (from t_k to t_k+1) is the trajectory at t_k,
+    linearly interpolated between its samples (the servo compares it with the state at t_k, where
+    the step starts).
 
     Args:
         robot: the Robot the trajectory was planned for.
         trajectory: the trajectory (``Plan.trajectory``).
         settle: seconds to hold the last setpoint after the trajectory ends (default
             DEFAULT_SETTLE), >= 0.
+        feedforward: add the reference's inverse-dynamics torque to the servos' setpoints
+            (the default); False: position and velocity only.
 
     Returns:
         The Execution.
@@ -211,7 +222,10 @@ def execute(robot: ServoedRobot, trajectory: Trajectory, *, settle: float | None
             model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
         ):
             control[0, :, i] = servo.hold_qpos[model.jnt_qposadr[model.actuator_trnid[i, 0]]]
-    control[0, :, act] = (ref_q[:-1] + (kv / kp) * ref_v[:-1]).T
+    setpoints = ref_q[:-1] + (kv / kp) * ref_v[:-1]
+    if feedforward:
+        setpoints = setpoints + _reference_torques(model, servo, trajectory, times[:-1], ref_q[:-1], ref_v[:-1]) / kp
+    control[0, :, act] = setpoints.T
     out, _ = rollout.rollout(model, data, state[None], control, nstep=steps)
     offset = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
     rows = out[0]  # (steps, nstate): the state after each physics step
@@ -240,3 +254,32 @@ def execute(robot: ServoedRobot, trajectory: Trajectory, *, settle: float | None
         settle=hold_time,
         diverged=diverged,
     )
+
+
+def _reference_torques(
+    model: mujoco.MjModel,
+    servo: PDController,
+    trajectory: Trajectory,
+    times: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray,
+) -> np.ndarray:
+    """(T, d) the generalised force on each planned joint that moves it along the reference at
+    ``times`` (its accelerations linearly interpolated, 0 outside the trajectory): MuJoCo's
+    inverse dynamics (``qfrc_inverse``) with the other joints held at rest."""
+    t = trajectory.times
+    acc = np.column_stack([np.interp(times, t, trajectory.accelerations[:, j]) for j in range(trajectory.dim)])
+    acc[(times < t[0]) | (times >= t[-1])] = 0.0
+    dof = np.array([model.jnt_dofadr[np.flatnonzero(model.jnt_qposadr == a)[0]] for a in servo.qpos_adr])
+    data = mujoco.MjData(model)
+    out = np.empty((len(times), len(dof)))
+    for k in range(len(times)):
+        data.qpos[:] = servo.hold_qpos
+        data.qpos[servo.qpos_adr] = positions[k]
+        data.qvel[:] = 0.0
+        data.qvel[dof] = velocities[k]
+        data.qacc[:] = 0.0
+        data.qacc[dof] = acc[k]
+        mujoco.mj_inverse(model, data)
+        out[k] = data.qfrc_inverse[dof]
+    return out

@@ -170,17 +170,19 @@ class Robot(Domain):
 
         return servo_of(self)
 
-    def execute(self, trajectory: Trajectory, *, settle: float | None = None) -> Execution:
+    def execute(self, trajectory: Trajectory, *, settle: float | None = None, feedforward: bool = True) -> Execution:
         """The robot's servos track ``trajectory`` in MuJoCo physics, every substep checked by the
         terminal detector; see ``rrtpi_mj.domains.execution.execute``.
 
         Args:
             trajectory: a timed trajectory of this robot (``plan.trajectory()``).
             settle: seconds the last setpoint is held after it ends (default 0.5).
+            feedforward: the servos also get the reference's inverse-dynamics torque (default);
+                False: its positions and velocities only.
         """
         from rrtpi_mj.domains.execution import execute
 
-        return execute(self, trajectory, settle=settle)
+        return execute(self, trajectory, settle=settle, feedforward=feedforward)
 
     def workspace(self, states: np.ndarray) -> np.ndarray:
         """(..., 2) the planar point of planning states (..., d) that a 2-D figure draws (the
