@@ -178,3 +178,35 @@ def test_servo_motions_equal_the_numpy_reference():
     np.testing.assert_array_equal(np.isnan(path), np.isnan(ref))
     np.testing.assert_allclose(path[~np.isnan(ref)], ref[~np.isnan(ref)], rtol=0, atol=0)
     assert count == 5 + 5 + 2 + 2 == np.isnan(ref[:, 0, 0]).sum()
+
+
+def test_caches_compiled_from_other_sources_are_emptied(tmp_path):
+    """A cache directory whose stamp names other kernel sources (or none) is emptied once and
+    stamped; one stamped with these sources is left alone; an unwritable one is skipped."""
+
+    class Cache:
+        def __init__(self, path):
+            self._cache_path = str(path)
+            self.flushed = 0
+
+        def flush(self):
+            self.flushed += 1
+
+    class Dispatcher:
+        def __init__(self, path):
+            self._cache = Cache(path)
+
+    kernels = [Dispatcher(tmp_path / "a"), Dispatcher(tmp_path / "a"), Dispatcher(tmp_path / "b")]
+    digest = compiled.sources_digest()
+    assert len(digest) == 64 and digest == compiled.sources_digest()
+    compiled._drop_stale_caches(kernels, digest)  # no stamps yet
+    assert [k._cache.flushed for k in kernels] == [1, 1, 1]
+    assert (tmp_path / "a" / compiled.STAMP).read_text().strip() == digest
+    compiled._drop_stale_caches(kernels, digest)  # stamped with these sources
+    assert [k._cache.flushed for k in kernels] == [1, 1, 1]
+    (tmp_path / "b" / compiled.STAMP).write_text("an older version\n")
+    compiled._drop_stale_caches(kernels, digest)
+    assert [k._cache.flushed for k in kernels] == [1, 1, 2]
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    compiled._drop_stale_caches([Dispatcher(blocked / "c")], digest)  # cannot be written: skipped

@@ -140,6 +140,7 @@ def compile_all() -> None:
     numba_: Any = numba  # numba's own type stubs do not know its config
     if fallback is not None:  # numba may have been imported (and its config read) before us
         numba_.config.CACHE_DIR = fallback
+    made = []
     for kernel in _KERNELS:
         if kernel.dispatcher is None:
             inlined = "always" if kernel.inline else "never"
@@ -147,6 +148,49 @@ def compile_all() -> None:
             kernel.dispatcher = compile_(kernel.py_func)
             _drop_unreadable_cache(kernel.dispatcher)
             setattr(sys.modules[kernel.py_func.__module__], kernel.py_func.__name__, kernel.dispatcher)
+            made.append(kernel.dispatcher)
+    _drop_stale_caches(made, sources_digest())
+
+
+#: the file beside a cache's entries that names the kernels' sources they were compiled from
+STAMP = "rrtpi_mj-kernels.sha256"
+
+
+def sources_digest() -> str:
+    """A digest of every kernel module's source: what a cached kernel's machine code depends on."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    for name in sorted(_MODULES):
+        digest.update(name.encode())
+        digest.update((here / f"{name}.py").read_bytes())
+    return digest.hexdigest()
+
+
+def _drop_stale_caches(dispatchers: list[Any], digest: str) -> None:
+    """Empty the caches of kernels compiled from other sources than these. numba keys a cached
+    kernel on its own file's timestamp only, so a kernel that inlines one from another module
+    (the growth loop inlines the index's search) would keep the old callee's machine code after
+    that module alone changed (an editable install after a pull); the stamp beside each cache
+    directory names the sources its entries came from."""
+    directories: dict[str, list[Any]] = {}
+    for dispatcher in dispatchers:
+        cache: Any = getattr(dispatcher, "_cache", None)
+        path = getattr(cache, "_cache_path", None)
+        if path is not None:
+            directories.setdefault(str(path), []).append(cache)
+    for path, caches in directories.items():
+        stamp = Path(path) / STAMP
+        try:
+            if stamp.is_file() and stamp.read_text().strip() == digest:
+                continue
+            for cache in caches:
+                cache.flush()
+            stamp.parent.mkdir(parents=True, exist_ok=True)
+            stamp.write_text(digest + "\n")
+        except OSError:  # an unwritable cache: numba compiles without caching there anyway
+            continue
 
 
 def _drop_unreadable_cache(dispatcher: Any) -> None:
