@@ -46,8 +46,8 @@ DEFAULT_BEST = "goal-value"
 MAX_SAMPLES = 10**8
 #: tree paths ``Result.plan`` plans from beside a policy rollout that reaches the goal (the tree
 #: path to the best node), and without one (that and goal nodes spread over the goal). Measured
-#: on the reacher, 15 seeds: 1 tree path and the rollout plan as well as 4 and the rollout
-#: (1.012-1.033 x the optimum) at about a third of the extensions (docs/plans-and-policy.md)
+#: on the reacher (pd, 5 x 3000, seeds 0-7): 1 tree path and the rollout plan within 0.015 x of
+#: 4 and the rollout, at a third of the extensions; seeds 0-14 in docs/results/plans.md
 POLICY_TREE_STARTS, TREE_STARTS = 1, 4
 
 
@@ -251,7 +251,8 @@ class Result:
         tree paths to other goal nodes too; the best kept (see ``rrtpi_mj.plan.plan_tree`` and
         ``plan_path``). Shortcuts keep a path's way around the hazards, and the policy follows
         V, which knows the short way round where the tree's paths may not (the reacher's:
-        15 of 15 seeds within 1.03 x its optimum with it, 1 of 15 without; docs/plans-and-policy.md).
+        15 of 15 seeds within 1.04 x its optimum with it, 1 of 15 within 1.15 x without;
+        docs/results/plans.md).
 
         Args:
             rule: the best-node rule (as for ``best_path``).
