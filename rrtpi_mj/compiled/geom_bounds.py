@@ -466,15 +466,22 @@ def _certify_state(bm, qpos, xpos, xmat, center, axes, extent, last):  # pragma:
     return (1 if dist2 < bm.goal[0] else 0), last
 
 
+@inline
+def _scratch(bm):  # pragma: no cover - compiled
+    """The work arrays of ``_certify_state``: a qpos (the held joints' values), the bodies'
+    frames and the geoms' boxes."""
+    nbody = bm.body_parent.shape[0]
+    ngeom = bm.geom_body.shape[0]
+    xpos, xmat = np.empty((nbody, 3)), np.empty((nbody, 3, 3))
+    center, axes, extent = np.empty((ngeom, 3)), np.empty((ngeom, 3, 3)), np.empty((ngeom, 3))
+    return bm.qpos.copy(), xpos, xmat, center, axes, extent
+
+
 @jit
 def certify_rows(bm, states, codes):  # pragma: no cover - compiled
     """``codes`` (n,) int8 of ``states`` (n, d): 0 (NONE) or 1 (GOAL) where the boxes prove it,
     UNCERTAIN (-1) where MuJoCo must tell (see the module docstring)."""
-    nbody = bm.body_parent.shape[0]
-    ngeom = bm.geom_body.shape[0]
-    qpos = bm.qpos.copy()
-    xpos, xmat = np.empty((nbody, 3)), np.empty((nbody, 3, 3))
-    center, axes, extent = np.empty((ngeom, 3)), np.empty((ngeom, 3, 3)), np.empty((ngeom, 3))
+    qpos, xpos, xmat, center, axes, extent = _scratch(bm)
     last = 0
     for n in range(states.shape[0]):
         for k in range(bm.qpos_adr.shape[0]):
@@ -493,11 +500,7 @@ def certify_ahead(bm, paths, rows, scanned, codes, picks):  # pragma: no cover -
     the motion's end. ``scanned[r]`` becomes the first substep not scanned. So a motion's
     substeps after the point where MuJoCo's answers may end it are never certified.
     """
-    nbody = bm.body_parent.shape[0]
-    ngeom = bm.geom_body.shape[0]
-    qpos = bm.qpos.copy()
-    xpos, xmat = np.empty((nbody, 3)), np.empty((nbody, 3, 3))
-    center, axes, extent = np.empty((ngeom, 3)), np.empty((ngeom, 3, 3)), np.empty((ngeom, 3))
+    qpos, xpos, xmat, center, axes, extent = _scratch(bm)
     last = 0
     k = paths.shape[1]
     chunk = picks.shape[1]
