@@ -285,9 +285,8 @@ class Result:
             paths.append(rollout.path)
         options.setdefault("starts", POLICY_TREE_STARTS if paths else TREE_STARTS)
         plan = plan_tree(self.domain, self.trees[i], self.best_node(rule, i), seed, paths=paths, **options)
-        if plan.source == "path 0":
-            plan = replace(plan, source="policy")
-        return replace(plan, tree_iteration=i % len(self.trees))
+        source = "policy" if plan.source == "path 0" else plan.source
+        return replace(plan, source=source, tree_iteration=i % len(self.trees))
 
     def plan_iteration(self) -> int:
         """The iteration ``plan()`` plans in by default: the last whose tree holds a goal node,

@@ -128,10 +128,22 @@ class Trajectory:
         between samples; before the start and after the end, the end states at rest."""
         times = np.asarray(times, dtype=float).reshape(-1)
         t = self.times
-        pos = np.column_stack([np.interp(times, t, self.positions[:, j]) for j in range(self.dim)])
-        vel = np.column_stack([np.interp(times, t, self.velocities[:, j]) for j in range(self.dim)])
+        pos, vel = self._interpolate(times, self.positions), self._interpolate(times, self.velocities)
         vel[(times <= t[0]) | (times >= t[-1])] = 0.0
-        return pos.reshape(-1, self.dim), vel.reshape(-1, self.dim)
+        return pos, vel
+
+    def sample_accelerations(self, times: np.ndarray) -> np.ndarray:
+        """(N, d) accelerations at ``times`` (seconds), linearly interpolated between samples;
+        0 before the start and from the end on (at rest there)."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        acc = self._interpolate(times, self.accelerations)
+        acc[(times < self.times[0]) | (times >= self.times[-1])] = 0.0
+        return acc
+
+    def _interpolate(self, times: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """(N, d) ``values`` (T, d) at ``times``, each coordinate linearly interpolated."""
+        columns = [np.interp(times, self.times, values[:, j]) for j in range(self.dim)]
+        return np.column_stack(columns).reshape(-1, self.dim)
 
     def summary(self) -> dict[str, Any]:
         """The trajectory's numbers, JSON-able (for metrics files)."""

@@ -158,8 +158,8 @@ def test_the_feedforward_torque_is_the_rods_inertia_times_its_acceleration_and_r
     traj = Trajectory(times, positions, velocities, accelerations, limits, limits, 0.01, positions[[0, -1]])
     model = robot.model
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "rod")
-    com = np.linalg.norm(model.body_ipos[body][:2])
     dof = model.jnt_dofadr[0]
+    com = np.linalg.norm(model.body_ipos[body][:2])
     frame = np.empty(9)
     mujoco.mju_quat2Mat(frame, model.body_iquat[body])
     frame = frame.reshape(3, 3)  # the principal axes, in the body's frame
@@ -167,8 +167,9 @@ def test_the_feedforward_torque_is_the_rods_inertia_times_its_acceleration_and_r
     inertia = about_z + model.body_mass[body] * com**2 + model.dof_armature[dof]  # about the hinge
     at = np.array([0.3, 0.9, 1.5])
     q, v = traj.sample(at)
-    tau = _reference_torques(model, servo_of(robot), traj, at, q, v)
     a = np.interp(at, times, accelerations[:, 0])
+    np.testing.assert_allclose(traj.sample_accelerations(at)[:, 0], a)
+    tau = _reference_torques(model, servo_of(robot), np.array([dof]), q, v, traj.sample_accelerations(at))
     np.testing.assert_allclose(tau[:, 0], inertia * a + model.dof_damping[dof] * v[:, 0], rtol=1e-6, atol=1e-9)
     lagging = robot.execute(traj, feedforward=False)
     tracking = robot.execute(traj)

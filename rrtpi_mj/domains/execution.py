@@ -222,15 +222,16 @@ def execute(
             model.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
         ):
             control[0, :, i] = servo.hold_qpos[model.jnt_qposadr[model.actuator_trnid[i, 0]]]
+    dof = np.array([model.jnt_dofadr[np.flatnonzero(model.jnt_qposadr == a)[0]] for a in servo.qpos_adr])
     setpoints = ref_q[:-1] + (kv / kp) * ref_v[:-1]
     if feedforward:
-        setpoints = setpoints + _reference_torques(model, servo, trajectory, times[:-1], ref_q[:-1], ref_v[:-1]) / kp
+        ref_a = trajectory.sample_accelerations(times[:-1])
+        setpoints = setpoints + _reference_torques(model, servo, dof, ref_q[:-1], ref_v[:-1], ref_a) / kp
     control[0, :, act] = setpoints.T
     out, _ = rollout.rollout(model, data, state[None], control, nstep=steps)
     offset = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)
     rows = out[0]  # (steps, nstate): the state after each physics step
     qpos = rows[:, offset + servo.qpos_adr]
-    dof = np.array([model.jnt_dofadr[np.flatnonzero(model.jnt_qposadr == a)[0]] for a in servo.qpos_adr])
     qvel = rows[:, offset + model.nq + dof]
     clock = rows[:, 0]
     bad = ~np.all(np.isfinite(rows), axis=1) | (np.abs(clock - (state[0] + times[1:])) > 0.25 * h)
@@ -259,27 +260,23 @@ def execute(
 def _reference_torques(
     model: mujoco.MjModel,
     servo: PDController,
-    trajectory: Trajectory,
-    times: np.ndarray,
+    dof: np.ndarray,
     positions: np.ndarray,
     velocities: np.ndarray,
+    accelerations: np.ndarray,
 ) -> np.ndarray:
-    """(T, d) the generalised force on each planned joint that moves it along the reference at
-    ``times`` (its accelerations linearly interpolated, 0 outside the trajectory): MuJoCo's
-    inverse dynamics (``qfrc_inverse``) with the other joints held at rest."""
-    t = trajectory.times
-    acc = np.column_stack([np.interp(times, t, trajectory.accelerations[:, j]) for j in range(trajectory.dim)])
-    acc[(times < t[0]) | (times >= t[-1])] = 0.0
-    dof = np.array([model.jnt_dofadr[np.flatnonzero(model.jnt_qposadr == a)[0]] for a in servo.qpos_adr])
+    """(T, d) the generalised force on each planned joint (its ``dof``) that moves it along the
+    reference (T, d) positions, velocities and accelerations: MuJoCo's inverse dynamics
+    (``qfrc_inverse``) with the other joints held at rest."""
     data = mujoco.MjData(model)
-    out = np.empty((len(times), len(dof)))
-    for k in range(len(times)):
+    out = np.empty((len(positions), len(dof)))
+    for k in range(len(positions)):
         data.qpos[:] = servo.hold_qpos
         data.qpos[servo.qpos_adr] = positions[k]
         data.qvel[:] = 0.0
         data.qvel[dof] = velocities[k]
         data.qacc[:] = 0.0
-        data.qacc[dof] = acc[k]
+        data.qacc[dof] = accelerations[k]
         mujoco.mj_inverse(model, data)
         out[k] = data.qfrc_inverse[dof]
     return out
